@@ -1,0 +1,155 @@
+"""SPH density (3), equations of state (4), pressure (5) and viscosity (6) forces.
+
+All loops gather over the CSR neighbour list (no write conflicts), so they
+run in parallel and give the same result at every thread count. Wall
+particles (phase < 0) are sources only: they lend their mass to the density
+sum and mirror the pressure and density of the particle they act on
+(Akinci et al. 2012), with zero velocity in the viscosity sum.
+
+Modes, passed as small ints so that one compiled signature serves them all:
+
+- density: 0 = mass summation rho_i = sum_j m_j W_ij (3, the paper's);
+  1 = rest-volume summation rho_i = rho0_i sum_j (m_j / rho0_j) W_ij.
+- eos: 0 = linear p = k (rho - rho0) (4); 1 = Tait p = B ((rho/rho0)^gamma - 1),
+  B = rho0 c^2 / gamma (Becker & Teschner 2007). ``clamp`` sets p >= 0.
+- pressure force: 0 = the paper's (5), sum_j m_j (p_i + p_j) / (2 rho_j) grad W
+  (half the pressure gradient, see METHOD.md 2); 1 = the consistent
+  symmetric form -rho_i sum_j m_j (p_i/rho_i^2 + p_j/rho_j^2) grad W.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import prange
+
+from .kernels import dw_pressure, lap_viscosity, w_density
+from .parallel import parallel_kernel
+
+DENSITY_MODES = {"mass": 0, "volume": 1}
+EOS_MODES = {"linear": 0, "tait": 1}
+PRESSURE_FORMS = {"paper": 0, "consistent": 1}
+
+
+@parallel_kernel
+def density(x, m, rho0, phase, n, nb_start, nb_index, kc, mode, rho):
+    """Step 3: summed density of every non-wall particle, kg/m^3."""
+    w0 = w_density(0.0, kc)
+    for i in prange(n):
+        if phase[i] < 0:
+            continue
+        if mode == 0:
+            s = m[i] * w0
+        else:
+            s = m[i] / rho0[i] * w0
+        for k in range(nb_start[i], nb_start[i + 1]):
+            j = nb_index[k]
+            rx = x[i, 0] - x[j, 0]
+            ry = x[i, 1] - x[j, 1]
+            rz = x[i, 2] - x[j, 2]
+            w = w_density(math.sqrt(rx * rx + ry * ry + rz * rz), kc)
+            if mode == 0:
+                s += m[j] * w
+            else:
+                s += m[j] / rho0[j] * w
+        rho[i] = s if mode == 0 else rho0[i] * s
+
+
+@parallel_kernel
+def pressure(rho, rho0, phase, n, eos, stiffness, gamma, clamp, p):
+    """Step 6: pressure from the equation of state, Pa.
+
+    Linear: ``stiffness`` is k_press = c^2 (m^2/s^2). Tait: ``stiffness`` is
+    c^2 and B = rho0 c^2 / gamma.
+    """
+    for i in prange(n):
+        if phase[i] < 0:
+            p[i] = 0.0
+            continue
+        if eos == 0:
+            pi = stiffness * (rho[i] - rho0[i])
+        else:
+            pi = rho0[i] * stiffness / gamma * ((rho[i] / rho0[i]) ** gamma - 1.0)
+        if clamp and pi < 0.0:
+            pi = 0.0
+        p[i] = pi
+
+
+@parallel_kernel
+def pressure_viscosity_acceleration(x, v, m, rho, p, phase, n, nb_start, nb_index, kc,
+                                    form, mu, wall_viscosity, a):
+    """Steps 7, 8 and the first half of 11: a_i = (f_press + f_vis) / rho_i, m/s^2.
+
+    ``mu`` is the dynamic viscosity nu * rho0 (Pa s). Wall neighbours mirror
+    p_i and rho_i and, when ``wall_viscosity`` is set, act as no-slip
+    particles at rest in the viscosity sum.
+    """
+    eps2 = (1e-9 * kc[1]) ** 2
+    for i in prange(n):
+        a[i, 0] = 0.0
+        a[i, 1] = 0.0
+        a[i, 2] = 0.0
+        if phase[i] < 0:
+            continue
+        rhoi = rho[i]
+        pi = p[i]
+        ax = 0.0
+        ay = 0.0
+        az = 0.0
+        for k in range(nb_start[i], nb_start[i + 1]):
+            j = nb_index[k]
+            rx = x[i, 0] - x[j, 0]
+            ry = x[i, 1] - x[j, 1]
+            rz = x[i, 2] - x[j, 2]
+            r2 = rx * rx + ry * ry + rz * rz
+            if r2 < eps2:
+                continue  # coincident: no direction to push along
+            r = math.sqrt(r2)
+            wall = phase[j] < 0
+            if wall:
+                pj = pi
+                rhoj = rhoi
+            else:
+                pj = p[j]
+                rhoj = rho[j]
+            # grad_i W(|x_i - x_j|) = W'(r) (x_i - x_j) / r
+            g = dw_pressure(r, kc) / r
+            if form == 0:
+                c = -m[j] * (pi + pj) / (2.0 * rhoj * rhoi)
+            else:
+                c = -m[j] * (pi / (rhoi * rhoi) + pj / (rhoj * rhoj))
+            ax += c * g * rx
+            ay += c * g * ry
+            az += c * g * rz
+            if mu != 0.0 and (not wall or wall_viscosity):
+                cv = mu * m[j] / (rhoj * rhoi) * lap_viscosity(r, kc)
+                if wall:
+                    ax -= cv * v[i, 0]
+                    ay -= cv * v[i, 1]
+                    az -= cv * v[i, 2]
+                else:
+                    ax += cv * (v[j, 0] - v[i, 0])
+                    ay += cv * (v[j, 1] - v[i, 1])
+                    az += cv * (v[j, 2] - v[i, 2])
+        a[i, 0] = ax
+        a[i, 1] = ay
+        a[i, 2] = az
+
+
+@parallel_kernel
+def add_gravity(a, phase, pinned, n, g):
+    """Step 10: add the external acceleration g (3,) m/s^2 to every moving particle."""
+    for i in prange(n):
+        if phase[i] < 0 or pinned[i]:
+            continue
+        a[i, 0] += g[0]
+        a[i, 1] += g[1]
+        a[i, 2] += g[2]
+
+
+def lattice_mass(rest_density: float, spacing: float, dim: int, kc: np.ndarray) -> float:
+    """Particle mass (kg) that puts a regular lattice of ``spacing`` exactly at ``rest_density``."""
+    from .kernels import lattice_sum
+
+    return rest_density / lattice_sum(kc, dim, spacing)

@@ -1,0 +1,132 @@
+"""SPH smoothing kernels in 2D and 3D, as inlined numba functions.
+
+Two families, selected per scene:
+
+- ``muller`` (Müller et al. 2003, the paper's): poly6 for density, the spiky
+  gradient for pressure, the viscosity-kernel Laplacian for viscosity.
+- ``cubic_spline`` (Monaghan's M4 spline with smoothing length h/2): the
+  spline for density, its gradient for pressure, and Brookshaw's Laplacian
+  L = -2 W'(r) / r for viscosity.
+
+``h`` is always the support radius (the paper's r_e): every kernel is zero for
+r >= h. A kernel is described by a float64 array ``kc`` of length 5,
+``[family, h, c_w, c_g, c_l]``, built once by :func:`kernel_constants`, so the
+numba loops take one argument and compile one signature. Units: W in 1/m^d,
+dW/dr in 1/m^(d+1), the Laplacian kernel in 1/m^(d+2).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+MULLER = 0
+CUBIC_SPLINE = 1
+FAMILIES = {"muller": MULLER, "cubic_spline": CUBIC_SPLINE}
+
+
+def kernel_constants(family: str, dim: int, h: float) -> np.ndarray:
+    """Normalisation constants of a kernel family for support radius ``h`` (m).
+
+    Returns ``kc``, float64 array of shape (5,): family id, h, and the
+    constants of the density, gradient and Laplacian kernels.
+    """
+    if family not in FAMILIES:
+        raise ValueError(f"kernel {family!r}: allowed {sorted(FAMILIES)}")
+    if dim not in (2, 3):
+        raise ValueError(f"dim = {dim}: allowed 2 or 3")
+    if not h > 0:
+        raise ValueError(f"support radius h = {h}: must be > 0")
+    if FAMILIES[family] == MULLER:
+        if dim == 3:
+            cw = 315.0 / (64 * math.pi * h**9)
+            cg, cl = -45.0 / (math.pi * h**6), 45.0 / (math.pi * h**6)
+        else:
+            cw, cg, cl = 4.0 / (math.pi * h**8), -30.0 / (math.pi * h**5), 40.0 / (math.pi * h**5)
+    else:
+        s = 0.5 * h
+        sigma = 1.0 / math.pi if dim == 3 else 10.0 / (7.0 * math.pi)
+        cw, cg, cl = sigma / s**dim, sigma / s ** (dim + 1), -2.0 * sigma / s ** (dim + 2)
+    return np.array([float(FAMILIES[family]), h, cw, cg, cl], dtype=np.float64)
+
+
+@numba.njit(inline="always", cache=True)
+def w_density(r, kc):
+    """Density kernel W(r) (poly6 or spline), 1/m^d."""
+    h = kc[1]
+    if r >= h:
+        return 0.0
+    if kc[0] == 0.0:
+        d = h * h - r * r
+        return kc[2] * d * d * d
+    q = 2.0 * r / h
+    if q < 1.0:
+        return kc[2] * (1.0 - 1.5 * q * q + 0.75 * q * q * q)
+    t = 2.0 - q
+    return kc[2] * 0.25 * t * t * t
+
+
+@numba.njit(inline="always", cache=True)
+def dw_pressure(r, kc):
+    """Radial derivative dW/dr of the pressure kernel (spiky or spline), <= 0."""
+    h = kc[1]
+    if r >= h:
+        return 0.0
+    if kc[0] == 0.0:
+        d = h - r
+        return kc[3] * d * d
+    q = 2.0 * r / h
+    if q < 1.0:
+        return kc[3] * (-3.0 * q + 2.25 * q * q)
+    t = 2.0 - q
+    return -kc[3] * 0.75 * t * t
+
+
+@numba.njit(inline="always", cache=True)
+def lap_viscosity(r, kc):
+    """Laplacian kernel for viscosity (Müller's, or Brookshaw's -2 W'/r), >= 0."""
+    h = kc[1]
+    if r >= h:
+        return 0.0
+    if kc[0] == 0.0:
+        return kc[4] * (h - r)
+    q = 2.0 * r / h
+    if q < 1.0:
+        return kc[4] * (-3.0 + 2.25 * q)
+    t = 2.0 - q
+    return -kc[4] * 0.75 * t * t / q
+
+
+@numba.njit(cache=True)
+def _evaluate(r, kc, which):
+    out = np.empty(r.size)
+    for i in range(r.size):
+        if which == 0:
+            out[i] = w_density(r[i], kc)
+        elif which == 1:
+            out[i] = dw_pressure(r[i], kc)
+        else:
+            out[i] = lap_viscosity(r[i], kc)
+    return out
+
+
+def evaluate(kind: str, r: np.ndarray, kc: np.ndarray) -> np.ndarray:
+    """Evaluate one kernel (``"density"``, ``"gradient"`` or ``"laplacian"``) at radii r (m)."""
+    which = {"density": 0, "gradient": 1, "laplacian": 2}[kind]
+    return _evaluate(np.ascontiguousarray(r, dtype=np.float64).ravel(), kc, which)
+
+
+def lattice_sum(kc: np.ndarray, dim: int, spacing: float) -> float:
+    """Sum of the density kernel over an infinite square/cubic lattice, self included.
+
+    ``spacing**dim / lattice_sum`` is the volume per particle that makes the
+    lattice sit exactly at its rest density (1/m^d).
+    """
+    h = kc[1]
+    n = int(math.ceil(h / spacing)) + 1
+    ax = np.arange(-n, n + 1) * spacing
+    grids = np.meshgrid(*([ax] * dim), indexing="ij")
+    r = np.sqrt(sum(g**2 for g in grids)).ravel()
+    return float(evaluate("density", r, kc).sum())

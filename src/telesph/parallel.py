@@ -1,0 +1,86 @@
+"""Thread count and the serial switch for every parallel numba kernel.
+
+Every hot loop in telesph is written once and compiled twice: a
+``parallel=True`` variant (``prange`` spreads over threads) and a serial
+variant (``prange`` runs as ``range``). :func:`set_serial` flips all kernels
+at once, so "is it the threads?" is a one-line experiment, and results at a
+fixed thread count are reproducible. Both variants are cached on disk
+(``cache=True``) under distinct names, so neither recompiles in a new process.
+"""
+
+from __future__ import annotations
+
+import types
+from collections.abc import Callable
+
+import numba
+
+_state = {"serial": False}
+
+
+def set_serial(serial: bool) -> None:
+    """Run every parallel kernel in its serial variant (True) or threaded (False)."""
+    _state["serial"] = bool(serial)
+
+
+def is_serial() -> bool:
+    """Whether kernels currently run their serial variant."""
+    return _state["serial"]
+
+
+def max_threads() -> int:
+    """Largest thread count numba can use in this process (NUMBA_NUM_THREADS)."""
+    return int(numba.config.NUMBA_NUM_THREADS)
+
+
+def set_threads(n: int | None) -> int:
+    """Set the numba thread count (None or 0: all available). Returns the count in use."""
+    top = max_threads()
+    if n is None or n <= 0:
+        n = top
+    if n > top:
+        raise ValueError(f"threads = {n}: at most {top} available (NUMBA_NUM_THREADS)")
+    numba.set_num_threads(int(n))
+    return int(n)
+
+
+def get_threads() -> int:
+    """Thread count parallel kernels run with (1 in serial mode)."""
+    return 1 if _state["serial"] else int(numba.get_num_threads())
+
+
+class ParallelKernel:
+    """A numba kernel compiled both threaded and serial; calls go to the active one."""
+
+    def __init__(self, fn: Callable):
+        self.__doc__ = fn.__doc__
+        self.__name__ = fn.__name__
+        self.py_func = fn
+        self.threaded = numba.njit(parallel=True, cache=True)(fn)
+        # A copy under another qualified name, so the two variants do not share
+        # numba's on-disk cache index (keyed by qualname and source line).
+        twin = types.FunctionType(
+            fn.__code__, fn.__globals__, fn.__name__ + "_serial", fn.__defaults__, fn.__closure__
+        )
+        twin.__qualname__ = fn.__qualname__ + "_serial"
+        twin.__module__ = fn.__module__
+        self.serial = numba.njit(parallel=False, cache=True)(twin)
+
+    def __call__(self, *args):
+        if _state["serial"]:
+            return self.serial(*args)
+        return self.threaded(*args)
+
+    def signatures(self) -> list:
+        """Compiled signatures of the variant in use (to check for accidental variants)."""
+        return list((self.serial if _state["serial"] else self.threaded).signatures)
+
+
+def parallel_kernel(fn: Callable) -> ParallelKernel:
+    """Decorator: compile ``fn`` as a cached numba kernel with a serial twin."""
+    return ParallelKernel(fn)
+
+
+def serial_kernel(fn: Callable):
+    """Decorator for kernels that are inherently serial (cached njit)."""
+    return numba.njit(cache=True)(fn)

@@ -1,0 +1,108 @@
+"""The Python API: build a scene, step it, read the arrays back.
+
+    from telesph import Simulation, scenes
+    sim = Simulation(scenes.dam_break(dim=2))
+    sim.run(t_end=0.5)
+    x, v = sim.particles.x, sim.particles.v      # (n, dim) arrays, SI units
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import parallel, timestep
+from .build import build
+from .grid import BucketGrid
+from .particles import PHASE_FLUID, PHASE_WALL
+from .scene import Scene
+from .stages import Stage, plan
+
+
+class Simulation:
+    """A scene's particles, its plan of stages, and the clock."""
+
+    def __init__(self, scene: Scene):
+        self.scene = scene
+        self.particles, self.k = build(scene)
+        parallel.set_serial(scene.solver.serial)
+        self.threads = parallel.set_threads(scene.solver.threads)
+        margin = 2.0 * self.k.h
+        lo = self.k.box_lo - margin
+        hi = self.k.box_hi + margin
+        self.grid = BucketGrid(scene.dim, self.k.h, lo=lo, hi=hi)
+        self.stages: list[Stage] = plan(self)
+        self.t = 0.0
+        self.step_count = 0
+        self.fixed_dt = float(scene.solver.dt)
+        self.dt = self.fixed_dt if self.fixed_dt > 0 else 0.0
+        self.v_max = 0.0
+        self.a_max = 0.0
+        self.warned_dt = False
+        self.nb_start = np.zeros(1, dtype=np.int64)
+        self.nb_index = np.zeros(0, dtype=np.int32)
+
+    # -- stepping -------------------------------------------------------
+    def step(self) -> float:
+        """Advance one time step through every stage of the plan; returns dt (s)."""
+        for stage in self.stages:
+            stage.run(self)
+        self.t += self.dt
+        self.step_count += 1
+        return self.dt
+
+    def run(self, steps: int | None = None, t_end: float | None = None) -> None:
+        """Step ``steps`` times, or until the time reaches ``t_end`` (s)."""
+        if steps is None and t_end is None:
+            raise ValueError("give steps or t_end")
+        done = 0
+        while (steps is None or done < steps) and (t_end is None or self.t < t_end - 1e-12):
+            self.step()
+            done += 1
+
+    # -- time step --------------------------------------------------------
+    def dt_limits(self, v_max: float, a_max: float) -> dict[str, float]:
+        """The CFL limits (s) for the given max speed and acceleration."""
+        return timestep.limits(self.k.spacing, self.k.sound_speed, self.k.nu, v_max, a_max,
+                               self.scene.solver.cfl)
+
+    def dt_estimate(self) -> float:
+        """CFL time step (s) from the current velocities and |g| as the acceleration."""
+        v = np.linalg.norm(self.particles.v[self.moving()], axis=1)
+        vmax = float(v.max()) if v.size else 0.0
+        return self.dt_limits(vmax, float(np.linalg.norm(self.k.gravity)))["dt"]
+
+    # -- reading the state ----------------------------------------------
+    def moving(self) -> np.ndarray:
+        """Mask (n,) of particles that are integrated (not wall, not pinned)."""
+        P = self.particles
+        return (P["phase"] != PHASE_WALL) & ~P["pinned"]
+
+    def fluid(self) -> np.ndarray:
+        """Mask (n,) of fluid particles."""
+        return self.particles.mask(PHASE_FLUID)
+
+    def kinetic_energy(self) -> float:
+        """Sum of m v^2 / 2 over moving particles, J (J/m in 2D)."""
+        P, sel = self.particles, self.moving()
+        return float(0.5 * np.sum(P["m"][sel] * np.sum(P.v[sel].astype(float) ** 2, axis=1)))
+
+    def potential_energy(self) -> float:
+        """Gravitational energy -sum m g . x over moving particles, J."""
+        P, sel = self.particles, self.moving()
+        g = self.k.gravity[: self.scene.dim]
+        return float(-np.sum(P["m"][sel] * (P.x[sel].astype(float) @ g)))
+
+    def momentum(self) -> np.ndarray:
+        """Total linear momentum (dim,) of moving particles, kg m/s."""
+        P, sel = self.particles, self.moving()
+        return (P["m"][sel, None] * P.v[sel].astype(float)).sum(axis=0)
+
+    def describe_plan(self) -> str:
+        """The stage pipeline in the paper's step order, one line per stage."""
+        P = self.particles
+        head = (f"scene {self.scene.name}: {self.scene.dim}D, "
+                f"{P.count(PHASE_FLUID)} fluid + {P.count(PHASE_WALL)} wall particles, "
+                f"h = {self.k.h:.4g} m, c = {self.k.sound_speed:.4g} m/s")
+        lines = [head, "  steps  stage" + " " * 30 + "particles  why"]
+        lines += [s.describe() for s in self.stages]
+        return "\n".join(lines)

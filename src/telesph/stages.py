@@ -1,0 +1,138 @@
+"""The step as a plan of stages, in the paper's step order (METHOD.md 4).
+
+Each stage names the paper steps it implements, which particles it touches
+(F fluid, T body, W wall) and why the scene needs it. :func:`plan` returns
+only the stages a scene needs: no wall stage without box walls, no gravity
+stage without gravity, no body stages without bodies.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from . import fluid, integrate, timestep, walls
+
+if TYPE_CHECKING:
+    from .simulation import Simulation
+
+
+class Divergence(RuntimeError):
+    """The state turned non-finite or the time step collapsed."""
+
+
+@dataclass
+class Stage:
+    """One stage of the step: ``run(sim)`` reads and writes ``sim.particles``."""
+
+    name: str
+    steps: tuple[int, ...]
+    touches: str
+    why: str
+    run: object = field(repr=False)
+
+    def describe(self) -> str:
+        """One line for ``telesph plan``: paper steps, name, particles, reason."""
+        nums = ",".join(str(s) for s in self.steps) if self.steps else "-"
+        return f"{nums:>7}  {self.name:<34} [{self.touches}]  {self.why}"
+
+
+def _bucket(sim: Simulation) -> None:
+    P, grid = sim.particles, sim.grid
+    order = grid.assign(P.arrays["x"], P.n)
+    if sim.step_count % sim.scene.solver.sort_every == 0:
+        P.permute(order)
+        grid.mark_sorted()
+
+
+def _neighbours(sim: Simulation) -> None:
+    sim.nb_start, sim.nb_index = sim.grid.neighbours(sim.particles.arrays["x"])
+
+
+def _density(sim: Simulation) -> None:
+    A, k = sim.particles.arrays, sim.k
+    fluid.density(A["x"], A["m"], A["rho0"], A["phase"], sim.particles.n, sim.nb_start,
+                  sim.nb_index, k.kc, k.density_mode, A["rho"])
+
+
+def _pressure(sim: Simulation) -> None:
+    A, k = sim.particles.arrays, sim.k
+    fluid.pressure(A["rho"], A["rho0"], A["phase"], sim.particles.n, k.eos, k.stiffness,
+                   k.gamma, k.clamp, A["p"])
+
+
+def _forces(sim: Simulation) -> None:
+    A, k = sim.particles.arrays, sim.k
+    fluid.pressure_viscosity_acceleration(
+        A["x"], A["v"], A["m"], A["rho"], A["p"], A["phase"], sim.particles.n, sim.nb_start,
+        sim.nb_index, k.kc, k.pressure_form, k.mu, sim.scene.walls.viscosity, A["a"])
+
+
+def _gravity(sim: Simulation) -> None:
+    A = sim.particles.arrays
+    fluid.add_gravity(A["a"], A["phase"], A["pinned"], sim.particles.n, sim.k.gravity)
+
+
+def _time_step(sim: Simulation) -> None:
+    A = sim.particles.arrays
+    vmax, amax = timestep.max_speed_acceleration(A["v"], A["a"], A["phase"], A["pinned"],
+                                                 sim.particles.n)
+    sim.v_max, sim.a_max = vmax, amax
+    if not (np.isfinite(vmax) and np.isfinite(amax)):
+        raise Divergence(f"step {sim.step_count}, t = {sim.t:.6g} s: non-finite velocity or "
+                         "acceleration")
+    lim = sim.dt_limits(vmax, amax)
+    if sim.fixed_dt > 0:
+        sim.dt = sim.fixed_dt
+        if sim.fixed_dt > lim["dt"] and not sim.warned_dt:
+            sim.warned_dt = True
+            warnings.warn(
+                f"fixed dt = {sim.fixed_dt:.3g} s exceeds the CFL estimate {lim['dt']:.3g} s "
+                f"(limited by {min((v, n) for n, v in lim.items() if n != 'dt')[1]}) at step "
+                f"{sim.step_count}", stacklevel=2)
+    else:
+        sim.dt = lim["dt"]
+
+
+def _integrate(sim: Simulation) -> None:
+    A = sim.particles.arrays
+    integrate.symplectic_euler(A["x"], A["v"], A["a"], A["phase"], A["pinned"], sim.particles.n,
+                               sim.dt)
+
+
+def _walls(sim: Simulation) -> None:
+    A, k = sim.particles.arrays, sim.k
+    walls.clamp_to_box(A["x"], A["v"], A["phase"], A["pinned"], sim.particles.n, k.box_lo,
+                       k.box_hi, k.dim, sim.scene.walls.model == "free_slip")
+
+
+def plan(sim: Simulation) -> list[Stage]:
+    """The stages this simulation's scene needs, in the paper's step order."""
+    scene = sim.scene
+    wall_particles = scene.walls.model == "particles"
+    fw = "F,W" if wall_particles else "F"
+    stages = [
+        Stage("assign to buckets (sort by cell)", (1,), fw, "always", _bucket),
+        Stage("find neighbours (3^d cells)", (2,), fw, "always", _neighbours),
+        Stage(f"density (3), {scene.solver.density} summation", (3,), "F",
+              "wall particles lend mass" if wall_particles else "always", _density),
+        Stage(f"pressure (4), {scene.material.eos} EOS"
+              + (", p >= 0" if scene.material.clamp_negative else ""), (6,), "F", "always",
+              _pressure),
+        Stage(f"pressure force (5, {scene.solver.pressure_force}) + viscosity (6)", (7, 8), "F",
+              "nu = 0: viscosity term skipped" if scene.material.viscosity == 0 else "always",
+              _forces),
+    ]
+    if any(g != 0 for g in scene.gravity_vector()):
+        stages.append(Stage("gravity", (10,), "F", "gravity != 0", _gravity))
+    mode = "fixed dt, checked against CFL" if scene.solver.dt > 0 else "adaptive CFL dt"
+    stages.append(Stage(f"acceleration -> time step ({mode})", (11,), "F", "always",
+                        _time_step))
+    stages.append(Stage("symplectic Euler v*, x*", (12, 13), "F", "always", _integrate))
+    if scene.walls.model in ("clamp", "free_slip"):
+        stages.append(Stage(f"box walls ({scene.walls.model})", (15,), "F",
+                            f"walls.model = {scene.walls.model}", _walls))
+    return stages

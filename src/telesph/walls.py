@@ -1,0 +1,70 @@
+"""Walls of the axis-aligned domain box (paper 3.1.2, step 15) and wall particles.
+
+Three models:
+
+- ``clamp`` (the paper's): a particle that went through a wall is put back on
+  it and its whole velocity is set to zero (no-slip).
+- ``free_slip``: put back on the wall, only the velocity's normal component
+  is zeroed (and only when it points out of the box).
+- ``particles``: layers of static wall particles on the fluid lattice outside
+  every face of the box (Akinci et al. 2012 style): they contribute
+  rho0 V_b to the density sum and push back through the pressure force; no
+  position correction. ``volume = "lattice"`` gives each the volume of a
+  fluid lattice site (right for several layers); ``"akinci"`` uses
+  V_b = 1 / sum_k W_bk over the wall particles (right for one layer).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import prange
+
+from .parallel import parallel_kernel
+
+WALL_MODELS = ("clamp", "free_slip", "particles", "none")
+
+
+@parallel_kernel
+def clamp_to_box(x, v, phase, pinned, n, lo, hi, dim, slip):
+    """Step 15: push particles back into [lo, hi]; zero v (slip=False) or its normal part."""
+    for i in prange(n):
+        if phase[i] < 0 or pinned[i]:
+            continue
+        hit = False
+        for ax in range(dim):
+            if x[i, ax] < lo[ax]:
+                x[i, ax] = lo[ax]
+                hit = True
+                if slip and v[i, ax] < 0.0:
+                    v[i, ax] = 0.0
+            elif x[i, ax] > hi[ax]:
+                x[i, ax] = hi[ax]
+                hit = True
+                if slip and v[i, ax] > 0.0:
+                    v[i, ax] = 0.0
+        if hit and not slip:
+            v[i, 0] = 0.0
+            v[i, 1] = 0.0
+            v[i, 2] = 0.0
+
+
+def wall_particle_positions(lo, hi, spacing: float, layers: int, dim: int) -> np.ndarray:
+    """Sites of ``layers`` lattice layers outside every face of the box [lo, hi].
+
+    Along each axis the sites are lo + (k + 1/2) spacing inside and
+    lo - (j + 1/2) spacing, hi + (j + 1/2) spacing outside, so each wall
+    continues the fluid lattice that fills the box from that wall. Edges and
+    corners are filled. Returns an (k, dim) array, m.
+    """
+    lo = np.asarray(lo, float)[:dim]
+    hi = np.asarray(hi, float)[:dim]
+    axes = []
+    for ax in range(dim):
+        count = int(np.floor((hi[ax] - lo[ax]) / spacing + 1e-9))
+        outer = (np.arange(layers) + 0.5) * spacing
+        inner = lo[ax] + (np.arange(count) + 0.5) * spacing
+        axes.append(np.concatenate([lo[ax] - outer[::-1], inner, hi[ax] + outer]))
+    grids = np.meshgrid(*axes, indexing="ij")
+    pts = np.stack([g.ravel() for g in grids], axis=1)
+    inside = np.all((pts > lo) & (pts < hi), axis=1)
+    return pts[~inside]
