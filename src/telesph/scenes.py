@@ -32,5 +32,5 @@ def hydrostatic(dim: int = 2, spacing: float = 0.05, width: float = 1.0, depth: 
     hi = (width, top) if dim == 2 else (width, width, top)
     bhi = (width, depth) if dim == 2 else (width, width, depth)
     return Scene(dim=dim, domain=Domain(lo, hi), fluid=[FluidBlock(lo, bhi, spacing)],
-                 walls=Walls(model=walls), material=Material(viscosity=0.01),
+                 walls=Walls(model=walls), material=Material(viscosity=0.05),
                  solver=Solver(**solver), name=f"hydrostatic_{dim}d")

@@ -50,6 +50,16 @@ class Simulation:
         self.step_count += 1
         return self.dt
 
+    def compute_forces(self) -> None:
+        """Run the stages up to and including the external force (paper steps 1-10).
+
+        Leaves density, pressure and acceleration of the current state in the
+        arrays without moving anything; for tests and diagnostics.
+        """
+        for stage in self.stages:
+            if max(stage.steps) <= 10:
+                stage.run(self)
+
     def run(self, steps: int | None = None, t_end: float | None = None) -> None:
         """Step ``steps`` times, or until the time reaches ``t_end`` (s)."""
         if steps is None and t_end is None:
