@@ -15,10 +15,10 @@ def as3(x):
     return out
 
 
-def grid_pairs(x, h=H, lo=None, hi=None, sort=True):
+def grid_pairs(x, h=H, lo=None, hi=None, sort=True, reach=1):
     dim = x.shape[1]
     x3 = as3(x)
-    grid = BucketGrid(dim, h, lo=lo, hi=hi)
+    grid = BucketGrid(dim, h, lo=lo, hi=hi, reach=reach)
     order = grid.assign(x3, len(x3))
     ids = np.arange(len(x3))
     if sort:  # the way the solver uses it: permute memory, then search
@@ -59,7 +59,8 @@ def test_grid_matches_ckdtree(dim):
     rng = np.random.default_rng(1)
     for name, x in configurations(dim, rng).items():
         for sort in (True, False):
-            assert grid_pairs(x, sort=sort) == tree_pairs(x), (name, sort)
+            for reach in (1, 2):
+                assert grid_pairs(x, sort=sort, reach=reach) == tree_pairs(x), (name, sort, reach)
 
 
 @pytest.mark.parametrize("dim", [2, 3])
@@ -67,8 +68,8 @@ def test_particles_outside_fixed_grid_are_still_found(dim):
     rng = np.random.default_rng(2)
     x = rng.random((800, dim)) * 3.0 - 1.0  # box [-1, 2]^d, grid only on [0, 1]^d
     lo, hi = np.zeros(3), np.ones(3)
-    pairs = grid_pairs(x, h=0.15, lo=lo, hi=hi)
-    assert pairs == tree_pairs(x, h=0.15)
+    for reach in (1, 2):
+        assert grid_pairs(x, h=0.15, lo=lo, hi=hi, reach=reach) == tree_pairs(x, h=0.15)
 
 
 def test_non_finite_positions_do_not_crash_and_others_stay_exact():
@@ -96,3 +97,5 @@ def test_counting_sort_groups_particles_by_cell():
 def test_cell_size_below_support_is_refused():
     with pytest.raises(ValueError, match="cell size"):
         BucketGrid(2, 0.1, cell_size=0.05)
+    with pytest.raises(ValueError, match="reach"):
+        BucketGrid(2, 0.1, reach=0)

@@ -58,83 +58,58 @@ def counting_sort(cell, n, ncells, start, order):
 
 
 @parallel_kernel
-def _count_neighbours(x, n, cell, dims, start, order, h2, counts):
+def _scan_neighbours(x, n, cell, dims, reach, start, order, active, h2, nb_start, nb_index,
+                     fill):
+    """Count (fill = False) or write (fill = True) the neighbours of each active particle.
+
+    Cells reach ``reach`` cells to each side (cell size >= h / reach).
+    Counting writes ``nb_start[i + 1]``; filling writes from ``nb_start[i]``. The
+    cells along x of each (dy, dz) row are contiguous in cell order, so each
+    row is one range of ``order``.
+    """
     nx, ny, nz = dims[0], dims[1], dims[2]
     for i in prange(n):
-        c = cell[i]
-        ix = c % nx
-        iy = (c // nx) % ny
-        iz = c // (nx * ny)
-        cnt = 0
-        for dz in range(-1, 2):
-            jz = iz + dz
-            if jz < 0 or jz >= nz:
-                continue
-            for dy in range(-1, 2):
-                jy = iy + dy
-                if jy < 0 or jy >= ny:
-                    continue
-                for dx in range(-1, 2):
-                    jx = ix + dx
-                    if jx < 0 or jx >= nx:
-                        continue
-                    cc = (jz * ny + jy) * nx + jx
-                    for s in range(start[cc], start[cc + 1]):
+        k = nb_start[i] if fill else 0
+        if active[i]:
+            c = cell[i]
+            ix = c % nx
+            iy = (c // nx) % ny
+            iz = c // (nx * ny)
+            x0 = max(ix - reach, 0)
+            x1 = min(ix + reach, nx - 1)
+            xi0 = x[i, 0]
+            xi1 = x[i, 1]
+            xi2 = x[i, 2]
+            for jz in range(max(iz - reach, 0), min(iz + reach + 1, nz)):
+                for jy in range(max(iy - reach, 0), min(iy + reach + 1, ny)):
+                    row = (jz * ny + jy) * nx
+                    for s in range(start[row + x0], start[row + x1 + 1]):
                         j = order[s]
-                        if j == i:
-                            continue
-                        rx = x[i, 0] - x[j, 0]
-                        ry = x[i, 1] - x[j, 1]
-                        rz = x[i, 2] - x[j, 2]
-                        if rx * rx + ry * ry + rz * rz <= h2:
-                            cnt += 1
-        counts[i] = cnt
-
-
-@parallel_kernel
-def _fill_neighbours(x, n, cell, dims, start, order, h2, nb_start, nb_index):
-    nx, ny, nz = dims[0], dims[1], dims[2]
-    for i in prange(n):
-        c = cell[i]
-        ix = c % nx
-        iy = (c // nx) % ny
-        iz = c // (nx * ny)
-        k = nb_start[i]
-        for dz in range(-1, 2):
-            jz = iz + dz
-            if jz < 0 or jz >= nz:
-                continue
-            for dy in range(-1, 2):
-                jy = iy + dy
-                if jy < 0 or jy >= ny:
-                    continue
-                for dx in range(-1, 2):
-                    jx = ix + dx
-                    if jx < 0 or jx >= nx:
-                        continue
-                    cc = (jz * ny + jy) * nx + jx
-                    for s in range(start[cc], start[cc + 1]):
-                        j = order[s]
-                        if j == i:
-                            continue
-                        rx = x[i, 0] - x[j, 0]
-                        ry = x[i, 1] - x[j, 1]
-                        rz = x[i, 2] - x[j, 2]
-                        if rx * rx + ry * ry + rz * rz <= h2:
-                            nb_index[k] = j
+                        rx = xi0 - x[j, 0]
+                        ry = xi1 - x[j, 1]
+                        rz = xi2 - x[j, 2]
+                        if rx * rx + ry * ry + rz * rz <= h2 and j != i:
+                            if fill:
+                                nb_index[k] = j
                             k += 1
+        if not fill:
+            nb_start[i + 1] = k
 
 
 @serial_kernel
-def _prefix(counts, n, nb_start):
+def _prefix(n, nb_start):
+    """Turn the counts in nb_start[1:n+1] into CSR offsets; returns the total."""
     nb_start[0] = 0
     for i in range(n):
-        nb_start[i + 1] = nb_start[i] + counts[i]
+        nb_start[i + 1] += nb_start[i]
     return nb_start[n]
 
 
 class BucketGrid:
-    """Uniform grid of cells of side ``cell_size`` >= h over an axis-aligned box.
+    """Uniform grid of cells of side ``cell_size`` >= h / reach over an axis-aligned box.
+
+    Neighbours are searched ``reach`` cells to each side (3^d cells for reach
+    1, 5^d for reach 2: smaller cells, fewer candidates per particle).
 
     The box is fixed (the domain) or, with ``lo``/``hi`` None, refitted to the
     particles' bounding box at every :meth:`assign`. ``max_cells`` caps the
@@ -143,12 +118,16 @@ class BucketGrid:
     """
 
     def __init__(self, dim: int, h: float, lo=None, hi=None, cell_size: float | None = None,
-                 max_cells: int = 1 << 26):
+                 reach: int = 1, max_cells: int = 1 << 26):
         self.dim = dim
         self.h = float(h)
-        self.cs = float(cell_size if cell_size is not None else h)
-        if self.cs < self.h:
-            raise ValueError(f"cell size {self.cs} must be >= the support radius {self.h}")
+        if reach < 1:
+            raise ValueError(f"reach = {reach}: must be an integer >= 1")
+        self.reach = int(reach)
+        self.cs = float(cell_size if cell_size is not None else h / reach)
+        if self.cs * self.reach < self.h * (1 - 1e-12):
+            raise ValueError(f"cell size {self.cs} times reach {reach} must be >= the support "
+                             f"radius {self.h}")
         self.fixed = lo is not None
         self.lo = np.zeros(3)
         self.dims = np.ones(3, dtype=np.int64)
@@ -158,7 +137,7 @@ class BucketGrid:
         self.cell = np.zeros(0, dtype=np.int64)
         self.order = np.zeros(0, dtype=np.int64)
         self.start = np.zeros(1, dtype=np.int64)
-        self.counts = np.zeros(0, dtype=np.int64)
+        self._active = np.ones(0, dtype=np.bool_)
         self.nb_start = np.zeros(1, dtype=np.int64)
         self.nb_index = np.zeros(0, dtype=np.int32)
         self.n = 0
@@ -178,7 +157,6 @@ class BucketGrid:
             cap = max(n, 2 * self.cell.size)
             self.cell = np.zeros(cap, dtype=np.int64)
             self.order = np.zeros(cap, dtype=np.int64)
-            self.counts = np.zeros(cap, dtype=np.int64)
             self.nb_start = np.zeros(cap + 1, dtype=np.int64)
         ncells = int(np.prod(self.dims))
         if self.start.size < ncells + 1:
@@ -213,22 +191,32 @@ class BucketGrid:
         self.cell[:n] = self.cell[:n][self.order[:n]]
         self.order[:n] = np.arange(n)
 
-    def neighbours(self, x: np.ndarray, h: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def neighbours(self, x: np.ndarray, active: np.ndarray | None = None,
+                   h: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Step 2: CSR neighbour lists of the bucketed particles, for r <= h.
 
         Returns ``(start, index)``: particle i's neighbours are
-        ``index[start[i]:start[i+1]]`` (self excluded). Call after :meth:`assign`
-        with the same positions.
+        ``index[start[i]:start[i+1]]`` (self excluded). Only particles with
+        ``active[i]`` (bool, n) get a list (default: all); every particle can
+        appear in a list. Call after :meth:`assign` with the same positions.
         """
         h = self.h if h is None else float(h)
-        if h > self.cs:
-            raise ValueError(f"search radius {h} exceeds the cell size {self.cs}")
+        if h > self.cs * self.reach * (1 + 1e-12):
+            raise ValueError(f"search radius {h} exceeds cell size x reach {self.cs * self.reach}")
         n = self.n
         h2 = h * h
-        _count_neighbours(x, n, self.cell, self.dims, self.start, self.order, h2, self.counts)
-        total = _prefix(self.counts, n, self.nb_start)
+        if active is None:
+            active = self._all_active(n)
+        args = (x, n, self.cell, self.dims, self.reach, self.start, self.order, active, h2,
+                self.nb_start)
+        _scan_neighbours(*args, self.nb_index, False)
+        total = _prefix(n, self.nb_start)
         if self.nb_index.size < total:
             self.nb_index = np.zeros(int(total * 1.25) + 16, dtype=np.int32)
-        _fill_neighbours(x, n, self.cell, self.dims, self.start, self.order, h2,
-                         self.nb_start, self.nb_index)
+        _scan_neighbours(*args, self.nb_index, True)
         return self.nb_start[: n + 1], self.nb_index[:total]
+
+    def _all_active(self, n: int) -> np.ndarray:
+        if self._active.size < n:
+            self._active = np.ones(max(n, 2 * self._active.size), dtype=np.bool_)
+        return self._active[:n]

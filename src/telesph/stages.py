@@ -49,7 +49,10 @@ def _bucket(sim: Simulation) -> None:
 
 
 def _neighbours(sim: Simulation) -> None:
-    sim.nb_start, sim.nb_index = sim.grid.neighbours(sim.particles.arrays["x"])
+    P = sim.particles
+    # wall particles are sources only: they need no list of their own
+    active = P.arrays["phase"][: P.n] >= 0
+    sim.nb_start, sim.nb_index = sim.grid.neighbours(P.arrays["x"], active)
 
 
 def _density(sim: Simulation) -> None:
