@@ -71,7 +71,7 @@ def test_fixed_dt_above_cfl_estimate_warns_once_with_the_estimate():
     sc = dam()
     sim = Simulation(sc)
     est = sim.dt_estimate()
-    sc.solver.dt = 5 * est
+    sc.solver.dt = 1.5 * est
     sim = Simulation(sc)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -79,6 +79,9 @@ def test_fixed_dt_above_cfl_estimate_warns_once_with_the_estimate():
     msgs = [str(w.message) for w in caught if "CFL estimate" in str(w.message)]
     assert len(msgs) == 1
     assert "exceeds the CFL estimate" in msgs[0] and "limited by sound" in msgs[0]
+    sc.solver.dt = 5 * est  # past twice the estimate: refused before anything runs
+    with pytest.raises(telesph.SceneError, match="CFL estimate"):
+        Simulation(sc)
 
 
 def test_adaptive_dt_follows_sound_speed_limit():

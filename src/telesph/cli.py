@@ -1,114 +1,113 @@
-"""The ``telesph`` command: ``run``, ``plan`` and ``scenes``.
+"""The ``telesph`` command: run, plan and list scenes.
 
-The scene issue will add scene files, ``--set`` overrides, checkpoints and
-``--resume``; for now SCENE is the name of a built-in scene.
+    telesph run SCENE [--out DIR] [--set KEY=VALUE ...] [--t-end T | --steps N] [--resume]
+    telesph plan SCENE [--set KEY=VALUE ...]
+    telesph show SCENE [--set KEY=VALUE ...]     the resolved scene as TOML
+    telesph scenes
+
+SCENE is a built-in scene name or a path to a TOML scene file. A user's
+mistake ends with one line naming the file, the key and what is allowed
+(exit status 2), never a traceback; a diverged run exits with 3, an
+interrupted one with 130.
 """
 
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
-import time
 import warnings
 from pathlib import Path
 
-from . import scenes
+from . import scenefile
 from .scene import SceneError
-from .simulation import Simulation
-from .stages import Divergence
-
-BUILTIN = {
-    "dam_break_2d": lambda: scenes.dam_break(dim=2, spacing=0.01),
-    "dam_break_3d": lambda: scenes.dam_break(dim=3, spacing=0.02),
-    "hydrostatic_2d": lambda: scenes.hydrostatic(dim=2),
-    "hydrostatic_3d": lambda: scenes.hydrostatic(dim=3, spacing=0.1),
-}
-DEFAULT_T_END = {"dam_break_2d": 1.0, "dam_break_3d": 0.5, "hydrostatic_2d": 2.0,
-                 "hydrostatic_3d": 1.0}
 
 
-def _scene(name: str):
-    if name not in BUILTIN:
-        raise SceneError("SCENE", name, "allowed built-in scenes: " + ", ".join(BUILTIN))
-    return BUILTIN[name]()
+def _load(args):
+    return scenefile.load(args.scene, args.set or ())
 
 
 def cmd_scenes(args) -> int:
-    for name in BUILTIN:
-        print(name)
+    for name in scenefile.builtin_names():
+        raw, _ = scenefile.read_raw(name)
+        print(f"{name:<22} {raw.get('dim')}D")
     return 0
 
 
 def cmd_plan(args) -> int:
-    print(Simulation(_scene(args.scene)).describe_plan())
+    from .simulation import Simulation
+
+    print(Simulation(_load(args)).describe_plan())
+    return 0
+
+
+def cmd_show(args) -> int:
+    print(scenefile.dumps(_load(args)), end="")
     return 0
 
 
 def cmd_run(args) -> int:
-    from tqdm import tqdm
+    from .runner import Run
 
-    from .output import write_frame, write_pvd
-
-    sim = Simulation(_scene(args.scene))
-    out = Path(args.out or Path("runs") / args.scene)
-    out.mkdir(parents=True, exist_ok=True)
-    t_end = args.t_end if args.t_end is not None else DEFAULT_T_END[args.scene]
-    frames: list[tuple[float, str]] = []
-
-    def frame() -> None:
-        name = f"frame_{len(frames):05d}.vtu"
-        write_frame(out / name, sim.particles)
-        frames.append((sim.t, name))
-        write_pvd(out / f"{args.scene}.pvd", frames)
-
-    nfluid = int(sim.fluid().sum())
-    frame()
-    next_frame = args.frame_interval
-    start = time.perf_counter()
-    bar = tqdm(total=args.steps if args.steps else t_end, disable=args.quiet or None,
-               unit="step" if args.steps else "s", bar_format="{l_bar}{bar}| {n:.3g}/{total:.3g} "
-               "[{elapsed}<{remaining}, {postfix}]")
-    try:
-        while (sim.step_count < args.steps) if args.steps else (sim.t < t_end - 1e-12):
-            sim.step()
-            bar.update(1 if args.steps else sim.dt)
-            if sim.step_count % 50 == 0:
-                rate = nfluid * sim.step_count / (time.perf_counter() - start)
-                bar.set_postfix_str(f"t={sim.t:.3f} s, step {sim.step_count}, {rate:.3g} p-steps/s")
-            if sim.t >= next_frame - 1e-12:
-                frame()
-                next_frame += args.frame_interval
-    except Divergence as err:
-        bar.close()
-        frame()
-        print(f"telesph: run stopped: {err}; last state in {out / frames[-1][1]}", file=sys.stderr)
+    if args.steps is not None and args.t_end is not None:
+        raise SceneError("--steps", args.steps, "give --steps or --t-end, not both")
+    scene = _load(args)
+    if args.t_end is not None and not args.t_end > 0:
+        raise SceneError("--t-end", args.t_end, "a time > 0 (s)")
+    if args.steps is not None and args.steps < 1:
+        raise SceneError("--steps", args.steps, "an integer >= 1")
+    out = Path(args.out) if args.out else Path("runs") / scene.name
+    run = Run(scene, out, source=args.scene, overrides=tuple(args.set or ()), steps=args.steps,
+              t_end=args.t_end, resume=args.resume, overwrite=args.overwrite, quiet=args.quiet)
+    result = run.execute()
+    if result.status == "diverged":
+        print(f"telesph: run stopped: {result.error}\n  last good state: {out}/checkpoints/"
+              f"last_good.npz and {out}/frames/last_good.vtu", file=sys.stderr)
         return 3
-    bar.close()
-    wall = time.perf_counter() - start
-    if frames[-1][0] != sim.t:
-        frame()
-    print(f"{args.scene}: {sim.step_count} steps to t = {sim.t:.4g} s, {nfluid} fluid particles, "
-          f"{wall:.2f} s wall, {nfluid * sim.step_count / wall:.3g} fluid particle-steps/s, "
-          f"{len(frames)} frames in {out}/{args.scene}.pvd")
+    if result.status == "interrupted":
+        print(f"telesph: interrupted at step {result.steps}; checkpoint written, continue with "
+              f"--resume --out {out}", file=sys.stderr)
+        return 130
+    rate = result.info["fluid_particle_steps_per_s"]
+    print(f"{scene.name}: {result.steps} steps to t = {result.t:.4g} s, "
+          f"{result.info['particles']['fluid']} fluid particles, {result.wall_s:.2f} s wall, "
+          f"{rate:.3g} fluid particle-steps/s; run directory {out}, "
+          f"frames {out}/{scene.name}.pvd")
     return 0
 
 
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="telesph", description="SPH fluids and telescopic bodies")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    def scene_args(q):
+        q.add_argument("scene", help="built-in scene name or path to a .toml scene file")
+        q.add_argument("--set", action="append", metavar="KEY=VALUE",
+                       help="override a scene key, e.g. --set solver.dt=1e-4 (repeatable)")
+
+    q = sub.add_parser("run", help="run a scene into a run directory")
+    scene_args(q)
+    q.add_argument("--out", help="run directory (default runs/NAME)")
+    q.add_argument("--t-end", type=float, help="end time (s), instead of solver.t_end")
+    q.add_argument("--steps", type=int, help="stop after this many steps in all")
+    q.add_argument("--resume", action="store_true", help="continue from the last checkpoint")
+    q.add_argument("--overwrite", action="store_true", help="replace a run already in --out")
+    q.add_argument("--quiet", action="store_true", help="no progress output")
+    q.set_defaults(func=cmd_run)
+    q = sub.add_parser("plan", help="print the stage pipeline and particle counts")
+    scene_args(q)
+    q.set_defaults(func=cmd_plan)
+    q = sub.add_parser("show", help="print the resolved scene as TOML")
+    scene_args(q)
+    q.set_defaults(func=cmd_show)
+    sub.add_parser("scenes", help="list the built-in scenes").set_defaults(func=cmd_scenes)
+    return p
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="telesph", description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("run", help="run a scene")
-    p.add_argument("scene")
-    p.add_argument("--out", help="run directory (default runs/SCENE)")
-    p.add_argument("--t-end", type=float, help="end time, s")
-    p.add_argument("--steps", type=int, help="number of steps instead of an end time")
-    p.add_argument("--frame-interval", type=float, default=0.02, help="s between frames")
-    p.add_argument("--quiet", action="store_true")
-    p.set_defaults(func=cmd_run)
-    p = sub.add_parser("plan", help="print the stage pipeline of a scene")
-    p.add_argument("scene")
-    p.set_defaults(func=cmd_plan)
-    sub.add_parser("scenes", help="list built-in scenes").set_defaults(func=cmd_scenes)
-    args = parser.parse_args(argv)
+    args = parser().parse_args(argv)
+    logging.basicConfig(level=logging.WARNING if getattr(args, "quiet", False) else logging.INFO,
+                        format="%(asctime)s %(message)s", datefmt="%H:%M:%S")
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("default")

@@ -14,8 +14,6 @@ import numpy as np
 
 from .particles import PHASE_WALL, Particles
 
-FRAME_FIELDS = ("velocity", "density", "pressure", "rest_density", "phase", "id")
-
 
 def atomic_write(path: Path, write) -> None:
     """Call ``write(tmp_path)`` then rename the temporary file onto ``path``."""
@@ -29,23 +27,35 @@ def atomic_write(path: Path, write) -> None:
             tmp.unlink()
 
 
-def write_frame(path: Path, particles: Particles, include_walls: bool = False) -> None:
-    """One VTU frame of every non-wall particle (walls too if asked): points + fields."""
+def _vector(P: Particles, name: str, keep: np.ndarray) -> np.ndarray:
+    out = np.zeros((int(keep.sum()), 3))
+    out[:, : P.dim] = P[name][keep]
+    return out
+
+
+def frame_data(P: Particles, keep: np.ndarray) -> dict:
+    """Every frame field by name (scene key ``output.fields``), for the rows in ``keep``."""
+    return {
+        "velocity": lambda: _vector(P, "v", keep),
+        "acceleration": lambda: _vector(P, "a", keep),
+        "density": lambda: P["rho"][keep].astype(np.float64),
+        "pressure": lambda: P["p"][keep].astype(np.float64),
+        "rest_density": lambda: P["rho0"][keep].astype(np.float64),
+        "mass": lambda: P["m"][keep].astype(np.float64),
+        "phase": lambda: P["phase"][keep].astype(np.int32),
+        "id": lambda: P["pid"][keep].astype(np.int64),
+    }
+
+
+def write_frame(path: Path, particles: Particles, fields=("velocity", "density", "pressure",
+                "rest_density", "phase", "id"), include_walls: bool = False) -> None:
+    """One VTU frame: the particles as vertices, with the named point fields."""
     P = particles
     keep = np.ones(P.n, bool) if include_walls else P["phase"] != PHASE_WALL
-    pts = np.zeros((int(keep.sum()), 3))
-    pts[:, : P.dim] = P.x[keep]
-    vel = np.zeros_like(pts)
-    vel[:, : P.dim] = P.v[keep]
+    pts = _vector(P, "x", keep)
     cells = [("vertex", np.arange(len(pts)).reshape(-1, 1))]
-    data = {
-        "velocity": vel,
-        "density": P["rho"][keep].astype(np.float64),
-        "pressure": P["p"][keep].astype(np.float64),
-        "rest_density": P["rho0"][keep].astype(np.float64),
-        "phase": P["phase"][keep].astype(np.int32),
-        "id": P["pid"][keep].astype(np.int64),
-    }
+    makers = frame_data(P, keep)
+    data = {name: makers[name]() for name in fields}
     mesh = meshio.Mesh(pts, cells, point_data=data)
     atomic_write(Path(path), lambda tmp: meshio.write(tmp, mesh, file_format="vtu"))
 

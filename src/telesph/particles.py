@@ -10,6 +10,9 @@ boundary particles) and body k > 0 (the bodies issue). Units are SI.
 from __future__ import annotations
 
 import numpy as np
+from numba import prange
+
+from .parallel import parallel_kernel
 
 PHASE_FLUID = 0
 PHASE_WALL = -1
@@ -30,6 +33,15 @@ FIELDS: dict[str, tuple[tuple[int, ...], str]] = {
 }
 
 
+@parallel_kernel
+def _gather_rows(arr, order, n, scratch):
+    """arr[:n] <- arr[order[:n]] through ``scratch`` (same shape), rows in parallel."""
+    for i in prange(n):
+        scratch[i] = arr[order[i]]
+    for i in prange(n):
+        arr[i] = scratch[i]
+
+
 class Particles:
     """All particles of a scene, fluid, wall and body alike.
 
@@ -47,6 +59,7 @@ class Particles:
         self.capacity = 0
         self._next_pid = 0
         self.arrays: dict[str, np.ndarray] = {}
+        self._scratch: dict[str, np.ndarray] = {}
         self._allocate(max(capacity, 16))
 
     def _field_dtype(self, kind: str) -> np.dtype:
@@ -105,8 +118,11 @@ class Particles:
     def permute(self, order: np.ndarray) -> None:
         """Reorder the live particles so that new row i is old row ``order[i]``."""
         n = self.n
-        for arr in self.arrays.values():
-            arr[:n] = arr[:n][order]
+        for name, arr in self.arrays.items():
+            scratch = self._scratch.get(name)
+            if scratch is None or scratch.shape[0] < n:
+                scratch = self._scratch[name] = np.empty_like(arr)
+            _gather_rows(arr, order, n, scratch)
 
     def __getitem__(self, name: str) -> np.ndarray:
         """Live view of one field: vectors as (n, dim), scalars as (n,)."""

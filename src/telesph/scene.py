@@ -1,14 +1,16 @@
-"""A scene: everything a run needs, as plain dataclasses (SI units).
+"""A scene: everything a run needs, as dataclasses (SI units), and its validation.
 
 Build one in code (``Scene(dim=2, domain=Domain(...), fluid=[FluidBlock(...)])``)
-or, later, load it from TOML. Each field's comment gives its unit and allowed
-values; :meth:`Scene.check` refuses values the solver cannot use.
+or load it from TOML (:mod:`telesph.scenefile`). Every field carries its
+default, unit and allowed values in its metadata; :func:`validate` checks a
+raw dict against them (the same path serves files, ``--set`` overrides and
+scenes built in code) and ``docs/scenes.md`` is generated from them.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import MISSING, dataclass, field, fields
 
 from .fluid import DENSITY_MODES, EOS_MODES, PRESSURE_FORMS
 from .kernels import FAMILIES
@@ -16,83 +18,150 @@ from .walls import WALL_MODELS
 
 
 class SceneError(ValueError):
-    """A scene value the solver cannot use; names the key path and what is allowed."""
+    """A scene value the solver cannot use; names the file, key path and what is allowed."""
 
     def __init__(self, key: str, value, allowed: str, source: str | None = None):
         self.key, self.value, self.allowed, self.source = key, value, allowed, source
-        where = f"{source}: " if source else ""
-        super().__init__(f"{where}{key} = {value!r}: {allowed}")
+        super().__init__(self._text())
+
+    def _text(self) -> str:
+        where = f"{self.source}: " if self.source else ""
+        val = "" if self.value is MISSING else f" = {self.value!r}"
+        return f"{where}{self.key}{val}: {self.allowed}"
+
+    def at(self, source: str | None) -> SceneError:
+        """The same error, naming the file it came from."""
+        if source and not self.source:
+            self.source = source
+            self.args = (self._text(),)
+        return self
+
+
+def key(default=MISSING, unit: str = "", doc: str = "", choices=None, lo=None, lo_open=False,
+        hi=None, vector=False, factory=None):
+    """A scene field with its documentation and allowed values.
+
+    ``lo``/``hi`` bound numbers (``lo_open``: strictly above lo); ``choices``
+    lists allowed strings; ``vector``: a list of ``dim`` finite numbers.
+    """
+    md = {"unit": unit, "doc": doc, "choices": choices, "lo": lo, "lo_open": lo_open, "hi": hi,
+          "vector": vector}
+    if factory is not None:
+        return field(default_factory=factory, metadata=md)
+    return field(default=default, metadata=md)
 
 
 @dataclass
 class Domain:
-    """The simulation box [lo, hi] (m); walls, if any, lie on its faces."""
+    """The simulation box [lo, hi]; walls, if any, lie on its faces."""
 
-    lo: tuple[float, ...]
-    hi: tuple[float, ...]
+    lo: tuple[float, ...] = key(unit="m", doc="lower corner", vector=True)
+    hi: tuple[float, ...] = key(unit="m", doc="upper corner (every component > lo)",
+                                vector=True)
 
 
 @dataclass
 class Walls:
     """Wall model on the faces of the domain box."""
 
-    model: str = "clamp"  # clamp | free_slip | particles | none
-    layers: int = 0  # wall-particle layers; 0: enough to cover the kernel support
-    volume: str = "lattice"  # wall-particle volume: lattice | akinci
-    viscosity: bool = True  # wall particles enter the viscosity sum (no-slip)
+    model: str = key("clamp", doc="clamp: the paper's (back onto the wall, v = 0); free_slip: "
+                     "back onto the wall, normal v = 0; particles: boundary particles; none",
+                     choices=WALL_MODELS)
+    layers: int = key(0, doc="wall-particle layers; 0: enough to cover the kernel support",
+                      lo=0, hi=8)
+    volume: str = key("lattice", doc="wall-particle volume: lattice (the fluid lattice site's) "
+                      "or akinci (1 / sum of W over wall particles)", choices=("lattice", "akinci"))
+    viscosity: bool = key(True, doc="wall particles enter the viscosity sum at rest (no-slip)")
 
 
 @dataclass
 class Material:
     """The fluid's material and equation of state."""
 
-    rest_density: float = 1000.0  # rho0, kg/m^3
-    viscosity: float = 0.0  # kinematic nu, m^2/s (mu = nu rho0)
-    sound_speed: float = 0.0  # c, m/s; 0: 10 sqrt(2 |g| H), H the tallest block
-    eos: str = "linear"  # linear (k_press = c^2) | tait (gamma)
-    gamma: float = 7.0  # Tait exponent
-    clamp_negative: bool = True  # p >= 0
-    mass: str = "lattice"  # lattice: the initial lattice sits at rho0 | spacing: rho0 l^d
+    rest_density: float = key(1000.0, "kg/m^3", "rest density rho0", lo=0.0, lo_open=True)
+    viscosity: float = key(0.0, "m^2/s", "kinematic viscosity nu (mu = nu rho0)", lo=0.0)
+    sound_speed: float = key(0.0, "m/s", "sound speed c (k_press = c^2); 0: 10 sqrt(2 |g| H), H "
+                             "the tallest block, or 10 x the fastest block speed", lo=0.0)
+    eos: str = key("linear", doc="linear: p = c^2 (rho - rho0), the paper's (4); tait: "
+                   "p = rho0 c^2 / gamma ((rho/rho0)^gamma - 1)", choices=tuple(EOS_MODES))
+    gamma: float = key(7.0, doc="Tait exponent", lo=1.0)
+    clamp_negative: bool = key(True, doc="clamp negative pressure to 0")
+    mass: str = key("lattice", doc="particle mass: lattice (the initial lattice sums to rho0) "
+                    "or spacing (rho0 l^d)", choices=("lattice", "spacing"))
 
 
 @dataclass
 class FluidBlock:
-    """A box [lo, hi] (m) filled with fluid particles on a lattice of ``spacing`` (m)."""
+    """A box [lo, hi] filled with fluid particles on a lattice of ``spacing``."""
 
-    lo: tuple[float, ...]
-    hi: tuple[float, ...]
-    spacing: float
-    velocity: tuple[float, ...] | None = None  # m/s, default at rest
+    lo: tuple[float, ...] = key(unit="m", doc="lower corner", vector=True)
+    hi: tuple[float, ...] = key(unit="m", doc="upper corner", vector=True)
+    spacing: float = key(unit="m", doc="lattice spacing l; the smallest sets h", lo=0.0,
+                         lo_open=True)
+    velocity: tuple[float, ...] | None = key(None, "m/s", "initial velocity (default at rest)",
+                                             vector=True)
 
 
 @dataclass
 class Solver:
     """Discretisation and time stepping."""
 
-    kernel: str = "muller"  # muller | cubic_spline
-    support_ratio: float = 1.5  # h / l (the paper: 1.5)
-    pressure_force: str = "consistent"  # paper | consistent
-    density: str = "mass"  # mass | volume
-    dt: float = 0.0  # s; 0: adaptive from the CFL estimate
-    cfl: float = 0.4  # Courant factor of the sound-speed limit
-    precision: str = "float64"  # float64 | float32
-    threads: int = 0  # 0: all cores
-    serial: bool = False  # run the serial variant of every kernel
-    sort_every: int = 1  # reorder particles in memory by cell every N steps
+    kernel: str = key("muller", doc="muller: poly6 / spiky / viscosity Laplacian (the paper's); "
+                      "cubic_spline", choices=tuple(FAMILIES))
+    support_ratio: float = key(1.5, doc="support radius h / fluid spacing l (the paper: 1.5)",
+                               lo=1.0, hi=4.0)
+    pressure_force: str = key("consistent", doc="consistent: Monaghan's symmetric form; paper: "
+                              "(5), half the pressure gradient", choices=tuple(PRESSURE_FORMS))
+    density: str = key("mass", doc="mass: summation (3); volume: rho0_i sum_j V0_j W_ij",
+                       choices=tuple(DENSITY_MODES))
+    dt: float = key(0.0, "s", "fixed time step; 0: adaptive from the CFL estimate", lo=0.0)
+    cfl: float = key(0.4, doc="Courant factor of the sound-speed limit", lo=0.0, lo_open=True,
+                     hi=1.0)
+    force_dt: bool = key(False, doc="accept a fixed dt above twice the CFL estimate")
+    t_end: float = key(1.0, "s", "end time", lo=0.0, lo_open=True)
+    max_speed: float = key(0.0, "m/s", "a faster particle stops the run as diverged; 0: the "
+                           "sound speed", lo=0.0)
+    precision: str = key("float64", doc="floating-point precision", choices=("float64",
+                                                                              "float32"))
+    threads: int = key(0, doc="numba threads; 0: all cores", lo=0)
+    serial: bool = key(False, doc="run the serial variant of every kernel")
+    sort_every: int = key(1, doc="reorder particles in memory by cell every N steps", lo=1)
+
+
+FRAME_FIELDS = ("velocity", "density", "pressure", "rest_density", "phase", "id", "acceleration",
+                "mass")
+
+
+@dataclass
+class Output:
+    """What a run writes to its run directory."""
+
+    frame_interval: float = key(0.02, "s", "simulated time between frames; 0: no frames",
+                                lo=0.0)
+    fields: tuple[str, ...] = key(factory=lambda: ("velocity", "density", "pressure",
+                                                   "rest_density", "phase", "id"),
+                                  doc="point fields of the frames", choices=FRAME_FIELDS)
+    walls_in_frames: bool = key(False, doc="write wall particles into the frames too")
+    diagnostics_every: int = key(20, doc="steps between rows of diagnostics.csv", lo=1)
+    checkpoint_every: int = key(2000, doc="steps between checkpoints", lo=1)
+    checkpoint_seconds: float = key(120.0, "s", "wall-clock time between checkpoints", lo=0.0,
+                                    lo_open=True)
 
 
 @dataclass
 class Scene:
-    """A whole scene. ``gravity`` has ``dim`` components (m/s^2)."""
+    """A whole scene."""
 
-    dim: int
-    domain: Domain
-    fluid: list[FluidBlock] = field(default_factory=list)
-    gravity: tuple[float, ...] | None = None
-    walls: Walls = field(default_factory=Walls)
-    material: Material = field(default_factory=Material)
-    solver: Solver = field(default_factory=Solver)
-    name: str = "scene"
+    dim: int = key(doc="dimension", choices=(2, 3))
+    domain: Domain = key(doc="the box")
+    fluid: list[FluidBlock] = key(factory=list, doc="fluid blocks, [[fluid]] tables")
+    gravity: tuple[float, ...] | None = key(None, "m/s^2", "gravity; default -9.81 along the "
+                                            "last axis", vector=True)
+    walls: Walls = key(factory=Walls)
+    material: Material = key(factory=Material)
+    solver: Solver = key(factory=Solver)
+    output: Output = key(factory=Output)
+    name: str = key("scene", doc="the scene's name")
 
     def gravity_vector(self) -> tuple[float, ...]:
         """Gravity with ``dim`` components; default -9.81 m/s^2 along the last axis."""
@@ -127,61 +196,11 @@ class Scene:
 
     def check(self) -> None:
         """Raise :class:`SceneError` on the first value the solver cannot use."""
-        d = self.dim
-        if d not in (2, 3):
-            raise SceneError("dim", d, "allowed 2 or 3")
-        for key in ("lo", "hi"):
-            val = getattr(self.domain, key)
-            if len(val) != d or not all(math.isfinite(x) for x in val):
-                raise SceneError(f"domain.{key}", val, f"{d} finite numbers")
-        if not all(h > lo for lo, h in zip(self.domain.lo, self.domain.hi, strict=True)):
-            raise SceneError("domain.hi", self.domain.hi, "every component > domain.lo")
-        if len(self.gravity_vector()) != d:
-            raise SceneError("gravity", self.gravity, f"{d} numbers")
-        if not self.fluid:
-            raise SceneError("fluid", [], "at least one fluid block")
-        for i, b in enumerate(self.fluid):
-            if not (b.spacing > 0 and math.isfinite(b.spacing)):
-                raise SceneError(f"fluid[{i}].spacing", b.spacing, "a finite number > 0 (m)")
-            for key in ("lo", "hi"):
-                val = getattr(b, key)
-                if len(val) != d:
-                    raise SceneError(f"fluid[{i}].{key}", val, f"{d} numbers")
-            if b.velocity is not None and len(b.velocity) != d:
-                raise SceneError(f"fluid[{i}].velocity", b.velocity, f"{d} numbers")
-        choices = [
-            ("walls.model", self.walls.model, WALL_MODELS),
-            ("walls.volume", self.walls.volume, ("lattice", "akinci")),
-            ("material.eos", self.material.eos, tuple(EOS_MODES)),
-            ("material.mass", self.material.mass, ("lattice", "spacing")),
-            ("solver.kernel", self.solver.kernel, tuple(FAMILIES)),
-            ("solver.pressure_force", self.solver.pressure_force, tuple(PRESSURE_FORMS)),
-            ("solver.density", self.solver.density, tuple(DENSITY_MODES)),
-            ("solver.precision", self.solver.precision, ("float64", "float32")),
-        ]
-        for key, val, allowed in choices:
-            if val not in allowed:
-                raise SceneError(key, val, "allowed " + ", ".join(allowed))
-        positive = [
-            ("material.rest_density", self.material.rest_density),
-            ("solver.support_ratio", self.solver.support_ratio),
-            ("solver.cfl", self.solver.cfl),
-            ("material.gamma", self.material.gamma),
-        ]
-        for key, val in positive:
-            if not (val > 0 and math.isfinite(val)):
-                raise SceneError(key, val, "a finite number > 0")
-        nonneg = [
-            ("material.viscosity", self.material.viscosity),
-            ("material.sound_speed", self.material.sound_speed),
-            ("solver.dt", self.solver.dt),
-        ]
-        for key, val in nonneg:
-            if not (val >= 0 and math.isfinite(val)):
-                raise SceneError(key, val, "a finite number >= 0")
-        if self.solver.sort_every < 1:
-            raise SceneError("solver.sort_every", self.solver.sort_every, "an integer >= 1")
-        if self.solver.threads < 0:
-            raise SceneError("solver.threads", self.solver.threads, "an integer >= 0 (0: all)")
-        if self.walls.layers < 0:
-            raise SceneError("walls.layers", self.walls.layers, "an integer >= 0 (0: auto)")
+        from .scenefile import to_dict, validate
+
+        validate(to_dict(self, resolve=False))
+
+
+def scene_fields(cls) -> list:
+    """The dataclass fields of a scene section, in declaration order."""
+    return list(fields(cls))

@@ -1,16 +1,20 @@
-"""Built-in scenes as Python functions (the TOML files of the scene issue mirror them)."""
+"""Built-in scenes as parametrised Python builders.
+
+The shipped scene files (``scenes_data/*.toml``) are these builders at their
+default resolution; a test keeps the two identical.
+"""
 
 from __future__ import annotations
 
-from .scene import Domain, FluidBlock, Material, Scene, Solver, Walls
+from .scene import Domain, FluidBlock, Material, Output, Scene, Solver, Walls
 
 
 def dam_break(dim: int = 2, spacing: float = 0.02, width: float = 0.4, tank: float = 1.6,
               walls: str = "clamp", **solver) -> Scene:
-    """A water column of ``width`` x 2 ``width`` (x depth ``width`` in 3D) in a tank, m.
+    """Martin & Moyce's n^2 = 2 column, ``width`` x 2 ``width`` (x ``width`` deep in 3D), m.
 
-    Martin & Moyce's n^2 = 2 column at the left of a tank ``tank`` long and
-    2.5 ``width`` tall (and ``width`` deep in 3D).
+    The column stands at the left of a tank ``tank`` long and 2.5 ``width``
+    tall (and ``width`` deep in 3D). ``solver`` keys go to :class:`Solver`.
     """
     lo = (0.0,) * dim
     if dim == 2:
@@ -19,18 +23,21 @@ def dam_break(dim: int = 2, spacing: float = 0.02, width: float = 0.4, tank: flo
     else:
         hi = (tank, width, 2.5 * width)
         block = FluidBlock(lo=lo, hi=(width, width, 2 * width), spacing=spacing)
+    solver.setdefault("t_end", 1.0 if dim == 2 else 0.5)
     return Scene(dim=dim, domain=Domain(lo, hi), fluid=[block], walls=Walls(model=walls),
                  material=Material(viscosity=1e-4), solver=Solver(**solver),
                  name=f"dam_break_{dim}d")
 
 
 def hydrostatic(dim: int = 2, spacing: float = 0.05, width: float = 1.0, depth: float = 1.0,
-                walls: str = "particles", **solver) -> Scene:
+                walls: str = "particles", viscosity: float = 0.05, **solver) -> Scene:
     """A column ``depth`` deep filling a tank ``width`` wide (and deep in 3D), m."""
     lo = (0.0,) * dim
     top = 1.5 * depth
     hi = (width, top) if dim == 2 else (width, width, top)
     bhi = (width, depth) if dim == 2 else (width, width, depth)
+    solver.setdefault("t_end", 2.0 if dim == 2 else 1.0)
     return Scene(dim=dim, domain=Domain(lo, hi), fluid=[FluidBlock(lo, bhi, spacing)],
-                 walls=Walls(model=walls), material=Material(viscosity=0.05),
-                 solver=Solver(**solver), name=f"hydrostatic_{dim}d")
+                 walls=Walls(model=walls), material=Material(viscosity=viscosity),
+                 solver=Solver(**solver), output=Output(frame_interval=0.05),
+                 name=f"hydrostatic_{dim}d")

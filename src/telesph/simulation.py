@@ -45,6 +45,7 @@ class Simulation:
         self.v_max = 0.0
         self.a_max = 0.0
         self.warned_dt = False
+        self.max_speed = scene.solver.max_speed or self.k.sound_speed  # m/s, divergence bound
         self.nb_start = np.zeros(1, dtype=np.int64)
         self.nb_index = np.zeros(0, dtype=np.int32)
 
@@ -78,6 +79,27 @@ class Simulation:
         while (steps is None or done < steps) and (t_end is None or self.t < t_end - 1e-12):
             self.step()
             done += 1
+
+    # -- checkpoints ------------------------------------------------------
+    def get_state(self) -> dict:
+        """Everything needed to continue bitwise: live particle arrays and the clock."""
+        state = {f"particles/{k}": v for k, v in self.particles.state().items()}
+        state["clock"] = np.array([self.t, self.dt], dtype=np.float64)
+        state["counters"] = np.array([self.step_count, self.particles._next_pid,
+                                      int(self.warned_dt)], dtype=np.int64)
+        return state
+
+    def set_state(self, state: dict) -> None:
+        """Restore a state taken by :meth:`get_state` (same scene)."""
+        P = self.particles
+        n = len(state["particles/pid"])
+        P.reserve(n)
+        P.n = n
+        for name in P.arrays:
+            P.arrays[name][:n] = state[f"particles/{name}"]
+        self.t, self.dt = (float(v) for v in state["clock"])
+        step, next_pid, warned = (int(v) for v in state["counters"])
+        self.step_count, P._next_pid, self.warned_dt = step, next_pid, bool(warned)
 
     # -- time step --------------------------------------------------------
     def dt_limits(self, v_max: float, a_max: float) -> dict[str, float]:

@@ -21,7 +21,19 @@ if TYPE_CHECKING:
 
 
 class Divergence(RuntimeError):
-    """The state turned non-finite or the time step collapsed."""
+    """The state turned non-finite or a particle passed the speed bound.
+
+    Raised before the integration of the failing step, so the particle
+    positions and velocities are still those of the last good state.
+    """
+
+    def __init__(self, step: int, t: float, cause: str, pids: list[int], suggested_dt: float):
+        self.step, self.t, self.cause, self.pids = step, t, cause, pids
+        self.suggested_dt = suggested_dt
+        shown = ", ".join(str(p) for p in pids[:8]) + (" ..." if len(pids) > 8 else "")
+        super().__init__(f"diverged at step {step}, t = {t:.6g} s: {cause}; particles (id) "
+                         f"{shown}; try solver.dt = {suggested_dt:.3g} s or a smaller "
+                         "solver.cfl")
 
 
 @dataclass
@@ -84,9 +96,8 @@ def _time_step(sim: Simulation) -> None:
     vmax, amax = timestep.max_speed_acceleration(A["v"], A["a"], A["phase"], A["pinned"],
                                                  sim.particles.n)
     sim.v_max, sim.a_max = vmax, amax
-    if not (np.isfinite(vmax) and np.isfinite(amax)):
-        raise Divergence(f"step {sim.step_count}, t = {sim.t:.6g} s: non-finite velocity or "
-                         "acceleration")
+    if not (np.isfinite(vmax) and np.isfinite(amax)) or vmax > sim.max_speed:
+        raise _divergence(sim, vmax)
     lim = sim.dt_limits(vmax, amax)
     if sim.fixed_dt > 0:
         sim.dt = sim.fixed_dt
@@ -98,6 +109,24 @@ def _time_step(sim: Simulation) -> None:
                 f"{sim.step_count}", stacklevel=2)
     else:
         sim.dt = lim["dt"]
+
+
+def _divergence(sim: Simulation, vmax: float) -> Divergence:
+    """Name the cause and the particles of a failed step (only runs once, at failure)."""
+    P = sim.particles
+    moving = sim.moving()
+    v = np.linalg.norm(P.v.astype(float), axis=1)
+    a = np.linalg.norm(P["a"].astype(float), axis=1)
+    bad = moving & ~(np.isfinite(v) & np.isfinite(a))
+    if bad.any():
+        cause = "non-finite velocity or acceleration"
+    else:
+        bad = moving & (v > sim.max_speed)
+        cause = (f"speed {vmax:.4g} m/s passed the bound solver.max_speed = "
+                 f"{sim.max_speed:.4g} m/s")
+    pids = [int(p) for p in P["pid"][bad][np.argsort(-np.nan_to_num(v[bad], nan=np.inf))]]
+    last = sim.dt if sim.dt > 0 else sim.dt_estimate()
+    return Divergence(sim.step_count, sim.t, cause, pids, 0.5 * last)
 
 
 def _integrate(sim: Simulation) -> None:

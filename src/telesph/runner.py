@@ -1,0 +1,340 @@
+"""The run loop: step a scene and keep its run directory, never losing work.
+
+A run directory holds ``scene.toml`` (the resolved scene), ``run.json``
+(provenance and totals), ``diagnostics.csv``, ``frames/*.vtu`` with the
+ParaView index ``NAME.pvd``, and ``checkpoints/``. Every file is written to
+a temporary name and renamed. A run that diverges stops with the error and
+writes its last good state (``checkpoints/last_good.npz`` and
+``frames/last_good.vtu``); Ctrl-C writes a checkpoint between two steps;
+``resume`` continues from the newest checkpoint and ends bitwise identical to
+an uninterrupted run at the same thread count.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import logging
+import shutil
+import signal
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import provenance, scenefile
+from .output import atomic_write, write_frame, write_pvd
+from .particles import PHASE_FLUID, PHASE_WALL
+from .scene import Scene, SceneError
+from .simulation import Simulation
+from .stages import Divergence
+
+log = logging.getLogger("telesph")
+
+DIAGNOSTICS = ("step", "t", "dt", "kinetic", "potential", "spring", "max_speed",
+               "max_density_error", "mean_density_error", "momentum_x", "momentum_y",
+               "momentum_z")
+KEEP_CHECKPOINTS = 2
+
+
+@dataclass
+class RunResult:
+    """How a run ended: ``status`` is completed, diverged or interrupted."""
+
+    status: str
+    out: Path
+    steps: int
+    t: float
+    wall_s: float
+    error: str | None = None
+    info: dict = field(default_factory=dict)
+
+
+def diagnostics_row(sim: Simulation) -> list[float]:
+    """One row of diagnostics.csv for the current state (names in DIAGNOSTICS)."""
+    P = sim.particles
+    sel = sim.moving()
+    fluid = P["phase"] == PHASE_FLUID
+    err = np.abs(P["rho"][fluid].astype(float) / P["rho0"][fluid] - 1.0)
+    speed = np.linalg.norm(P.v[sel].astype(float), axis=1)
+    mom = np.zeros(3)
+    mom[: P.dim] = sim.momentum()
+    return [sim.step_count, sim.t, sim.dt, sim.kinetic_energy(), sim.potential_energy(), 0.0,
+            float(speed.max()) if speed.size else 0.0, float(err.max()) if err.size else 0.0,
+            float(err.mean()) if err.size else 0.0, *mom.tolist()]
+
+
+def _save_npz(path: Path, arrays: dict) -> None:
+    def write(tmp):
+        with open(tmp, "wb") as f:
+            np.savez(f, **arrays)
+    atomic_write(path, write)
+
+
+class Run:
+    """One run of a scene into a run directory."""
+
+    def __init__(self, scene: Scene, out: Path, *, source: str | None = None,
+                 overrides: tuple[str, ...] = (), steps: int | None = None,
+                 t_end: float | None = None, resume: bool = False, overwrite: bool = False,
+                 quiet: bool = False, extra_info: dict | None = None):
+        self.out = Path(out)
+        self.frames_dir = self.out / "frames"
+        self.ckpt_dir = self.out / "checkpoints"
+        self.scene = scene
+        self.source = source
+        self.overrides = tuple(overrides)
+        self.steps = steps
+        self.t_end = scene.solver.t_end if t_end is None else float(t_end)
+        self.quiet = quiet
+        self.extra_info = dict(extra_info or {})
+        self.frames: list[tuple[float, str]] = []
+        self.next_frame = 0.0
+        self._stop = False
+        if resume:
+            self._check_resumable()
+        else:
+            self._prepare_fresh(overwrite)
+        self.sim = Simulation(scene)
+        self.resumed_from = self._restore() if resume else None
+
+    # -- directory ----------------------------------------------------------
+    def _prepare_fresh(self, overwrite: bool) -> None:
+        if (self.out / "run.json").exists() and not overwrite:
+            raise SceneError("--out", str(self.out), "already holds a run: pass --resume to "
+                             "continue it, --overwrite to replace it, or choose another --out")
+        for sub in (self.frames_dir, self.ckpt_dir):
+            if sub.exists():
+                shutil.rmtree(sub)
+        for name in ("diagnostics.csv", "run.json", "scene.toml"):
+            (self.out / name).unlink(missing_ok=True)
+        self.frames_dir.mkdir(parents=True, exist_ok=True)
+        self.ckpt_dir.mkdir(parents=True, exist_ok=True)
+        atomic_write(self.out / "scene.toml",
+                     lambda tmp: Path(tmp).write_text(scenefile.dumps(self.scene)))
+        header = ",".join(DIAGNOSTICS) + "\n"
+        atomic_write(self.out / "diagnostics.csv", lambda tmp: Path(tmp).write_text(header))
+
+    def _check_resumable(self) -> None:
+        saved = self.out / "scene.toml"
+        if not saved.exists():
+            raise SceneError("--resume", str(self.out), "no scene.toml there: not a run "
+                             "directory")
+        before = scenefile.to_dict(scenefile.load(str(saved)))
+        now = scenefile.to_dict(self.scene)
+        before["solver"].pop("t_end")
+        now["solver"].pop("t_end")
+        if before != now:
+            diff = _first_difference(before, now)
+            raise SceneError("--resume", str(self.out), f"the scene differs from the run's "
+                             f"scene.toml at {diff}: resume needs the same scene")
+        if not self._checkpoints():
+            raise SceneError("--resume", str(self.out), "no checkpoint to resume from")
+
+    def _checkpoints(self) -> list[Path]:
+        return sorted(self.ckpt_dir.glob("step_*.npz"))
+
+    def _restore(self) -> int:
+        path = self._checkpoints()[-1]
+        with np.load(path) as data:
+            state = {k: data[k] for k in data.files}
+        meta = json.loads(bytes(state.pop("run_meta")).decode())
+        self.sim.set_state(state)
+        self.frames = [tuple(f) for f in meta["frames"]]
+        self.next_frame = meta["next_frame"]
+        step = self.sim.step_count
+        self._truncate_diagnostics(step)
+        write_pvd(self.out / f"{self.scene.name}.pvd", self.frames)
+        log.info("resumed %s from %s (step %d, t = %.6g s)", self.out, path.name, step,
+                 self.sim.t)
+        return step
+
+    def _truncate_diagnostics(self, step: int) -> None:
+        path = self.out / "diagnostics.csv"
+        rows = list(csv.reader(io.StringIO(path.read_text())))
+        keep = [rows[0]] + [r for r in rows[1:] if len(r) == len(DIAGNOSTICS)
+                            and float(r[0]) <= step]
+        buf = io.StringIO()
+        csv.writer(buf, lineterminator="\n").writerows(keep)
+        atomic_write(path, lambda tmp: Path(tmp).write_text(buf.getvalue()))
+
+    # -- outputs ------------------------------------------------------------
+    def _frame(self, name: str | None = None) -> None:
+        if name is None:
+            name = f"frame_{len(self.frames):05d}.vtu"
+            self.frames.append((self.sim.t, f"frames/{name}"))
+        write_frame(self.frames_dir / name, self.sim.particles, self.scene.output.fields,
+                    self.scene.output.walls_in_frames)
+        write_pvd(self.out / f"{self.scene.name}.pvd", self.frames)
+
+    def _diagnostics(self) -> None:
+        row = diagnostics_row(self.sim)
+        with open(self.out / "diagnostics.csv", "a") as f:
+            f.write(",".join(repr(float(v)) if i else str(int(v)) for i, v in enumerate(row))
+                    + "\n")
+
+    def _checkpoint(self, name: str | None = None) -> Path:
+        state = self.sim.get_state()
+        meta = {"frames": self.frames, "next_frame": self.next_frame}
+        state["run_meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+        path = self.ckpt_dir / (name or f"step_{self.sim.step_count:09d}.npz")
+        _save_npz(path, state)
+        if name is None:
+            for old in self._checkpoints()[:-KEEP_CHECKPOINTS]:
+                old.unlink(missing_ok=True)
+        return path
+
+    def _info(self, status: str, started: str, wall: float, steps_done: int,
+              error: str | None) -> dict:
+        P = self.sim.particles
+        nfluid = P.count(PHASE_FLUID)
+        moving = int(self.sim.moving().sum())
+        info = {
+            "status": status,
+            "scene": self.scene.name,
+            "source": self.source,
+            "overrides": list(self.overrides),
+            "command": sys.argv,
+            "version": provenance.versions(),
+            "commit": provenance.git_commit(),
+            "machine": provenance.machine_info(),
+            "threads": self.sim.threads,
+            "serial": self.scene.solver.serial,
+            "start": started,
+            "end": provenance.utc_now(),
+            "steps": self.sim.step_count,
+            "steps_this_session": steps_done,
+            "resumed_from_step": self.resumed_from,
+            "t": self.sim.t,
+            "particles": {"fluid": nfluid, "wall": P.count(PHASE_WALL), "moving": moving},
+            "wall_s": wall,
+            "fluid_particle_steps_per_s": nfluid * steps_done / wall if wall > 0 else None,
+            "stage_seconds": self.sim.stage_seconds,
+            "error": error,
+        }
+        info.update(self.extra_info)
+        return info
+
+    def _write_info(self, info: dict) -> None:
+        text = json.dumps(info, indent=2, default=str) + "\n"
+        atomic_write(self.out / "run.json", lambda tmp: Path(tmp).write_text(text))
+
+    # -- the loop -----------------------------------------------------------
+    def _done(self) -> bool:
+        if self.steps is not None:
+            return self.sim.step_count >= self.steps
+        return self.sim.t >= self.t_end - 1e-12 * max(1.0, self.t_end)
+
+    def _on_sigint(self, signum, frame) -> None:
+        self._stop = True
+
+    def execute(self) -> RunResult:
+        """Run to the end (or divergence, or Ctrl-C) and return how it ended."""
+        sim, out_cfg = self.sim, self.scene.output
+        started = provenance.utc_now()
+        self._write_info(self._info("running", started, 0.0, 0, None))
+        if self.resumed_from is None:
+            self._diagnostics()
+            if out_cfg.frame_interval > 0:
+                self._frame()
+                self.next_frame = out_cfg.frame_interval
+        previous = signal.signal(signal.SIGINT, self._on_sigint)
+        progress = _Progress(self, quiet=self.quiet)
+        start = time.perf_counter()
+        last_ckpt = start
+        steps_done = 0
+        status, error = "completed", None
+        try:
+            while not self._done():
+                if self._stop:
+                    status = "interrupted"
+                    self._checkpoint()
+                    break
+                sim.step()
+                steps_done += 1
+                if sim.step_count % out_cfg.diagnostics_every == 0:
+                    self._diagnostics()
+                if out_cfg.frame_interval > 0 and sim.t >= self.next_frame - 1e-12:
+                    self._frame()
+                    while self.next_frame <= sim.t + 1e-12:
+                        self.next_frame += out_cfg.frame_interval
+                now = time.perf_counter()
+                if (sim.step_count % out_cfg.checkpoint_every == 0
+                        or now - last_ckpt > out_cfg.checkpoint_seconds):
+                    self._checkpoint()
+                    last_ckpt = now
+                progress.update(steps_done, now - start)
+        except Divergence as err:
+            status, error = "diverged", str(err)
+            self._checkpoint("last_good.npz")
+            self._frame("last_good.vtu")
+        finally:
+            signal.signal(signal.SIGINT, previous)
+            progress.close()
+        wall = time.perf_counter() - start
+        if status == "completed":
+            self._diagnostics()
+            if out_cfg.frame_interval > 0 and self.frames and self.frames[-1][0] != sim.t:
+                self._frame()
+            self._checkpoint()
+        info = self._info(status, started, wall, steps_done, error)
+        self._write_info(info)
+        return RunResult(status, self.out, sim.step_count, sim.t, wall, error, info)
+
+
+class _Progress:
+    """tqdm on a terminal, log lines every 10 % otherwise, nothing when quiet."""
+
+    def __init__(self, run: Run, quiet: bool):
+        self.run = run
+        self.nfluid = max(run.sim.particles.count(PHASE_FLUID), 1)
+        self.bar = None
+        self.quiet = quiet
+        self.by_steps = run.steps is not None
+        self.total = run.steps if self.by_steps else run.t_end
+        self.next_log = 0.1
+        if not quiet and sys.stderr.isatty():
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=self.total, unit="step" if self.by_steps else "s",
+                            bar_format="{l_bar}{bar}| {n:.4g}/{total:.4g} [{elapsed}<{remaining}"
+                            "{postfix}]")
+            self.bar.update(self._done())
+
+    def _done(self) -> float:
+        sim = self.run.sim
+        return sim.step_count if self.by_steps else sim.t
+
+    def update(self, steps: int, wall: float) -> None:
+        if self.quiet or steps % 10:
+            return
+        sim = self.run.sim
+        rate = self.nfluid * steps / wall if wall > 0 else 0.0
+        frac = self._done() / self.total if self.total else 1.0
+        if self.bar is not None:
+            self.bar.n = self._done()
+            self.bar.set_postfix_str(f"t={sim.t:.4g} s, step {sim.step_count}, "
+                                     f"{rate:.3g} particle-steps/s", refresh=True)
+        elif frac >= self.next_log:
+            log.info("%s: t = %.4g s (%.0f %%), step %d, %.3g particle-steps/s",
+                     self.run.scene.name, sim.t, 100 * frac, sim.step_count, rate)
+            self.next_log += 0.1
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _first_difference(a, b, path: str = "") -> str:
+    if isinstance(a, dict) and isinstance(b, dict):
+        for k in list(a) + [k for k in b if k not in a]:
+            if a.get(k) != b.get(k):
+                return _first_difference(a.get(k), b.get(k), f"{path}.{k}" if path else k)
+    if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            if x != y:
+                return _first_difference(x, y, f"{path}[{i}]")
+    return f"{path} ({a!r} != {b!r})"

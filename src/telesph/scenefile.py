@@ -1,0 +1,346 @@
+"""Scene files in TOML: loading, ``--set`` overrides, validation and the resolved dump.
+
+A scene file mirrors the dataclasses of :mod:`telesph.scene`: top-level keys
+``name``, ``dim``, ``gravity``; tables ``[domain]``, ``[walls]``,
+``[material]``, ``[solver]``, ``[output]``; an array of tables ``[[fluid]]``.
+Every value goes through :func:`validate`, which refuses unknown keys (with a
+did-you-mean), wrong types, out-of-range values, regions outside the domain,
+overlapping blocks and a fixed dt the CFL estimate says will blow up, with
+one :class:`SceneError` naming the file, the key path and what is allowed.
+"""
+
+from __future__ import annotations
+
+import copy
+import difflib
+import math
+import re
+import tomllib
+import typing
+from dataclasses import MISSING, fields, is_dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from .scene import Domain, FluidBlock, Scene, SceneError
+
+BUILTIN_PACKAGE = "telesph.scenes_data"
+
+
+# -- reading ---------------------------------------------------------------
+
+def builtin_names() -> list[str]:
+    """Names of the scenes shipped inside the package."""
+    root = resources.files(BUILTIN_PACKAGE)
+    return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml"))
+
+
+def read_raw(scene: str) -> tuple[dict, str]:
+    """The raw TOML dict of a scene file path or built-in name, and its source label."""
+    path = Path(scene)
+    if path.suffix == ".toml" or path.exists():
+        if not path.is_file():
+            raise SceneError("SCENE", scene, "no such scene file")
+        text, source = path.read_text(), str(path)
+    elif scene in builtin_names():
+        text = (resources.files(BUILTIN_PACKAGE) / f"{scene}.toml").read_text()
+        source = f"built-in scene {scene}"
+    else:
+        close = difflib.get_close_matches(scene, builtin_names(), n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise SceneError("SCENE", scene, "neither a .toml file nor a built-in scene"
+                         f"{hint}; built-in: " + ", ".join(builtin_names()))
+    try:
+        return tomllib.loads(text), source
+    except tomllib.TOMLDecodeError as err:
+        raise SceneError("TOML", MISSING, f"not valid TOML: {err}", source) from None
+
+
+def load(scene: str, sets: list[str] | tuple[str, ...] = ()) -> Scene:
+    """Load a scene file or built-in scene, apply ``KEY=VALUE`` overrides, validate."""
+    raw, source = read_raw(scene)
+    for item in sets:
+        apply_set(raw, item, source)
+    return validate(raw, source)
+
+
+# -- overrides -------------------------------------------------------------
+
+_PART = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)(?:\[(\d+)\])?$")
+
+
+def parse_value(text: str):
+    """A ``--set`` value as TOML (numbers, booleans, arrays, quoted strings) or a bare word."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def apply_set(raw: dict, item: str, source: str | None = None) -> None:
+    """Apply one ``KEY=VALUE`` override (``solver.dt=1e-4``, ``fluid[1].spacing=0.02``)."""
+    if "=" not in item:
+        raise SceneError("--set", item, "expected KEY=VALUE, e.g. solver.dt=1e-4", source)
+    path, text = item.split("=", 1)
+    parts = path.strip().split(".")
+    node = raw
+    walked = []
+    for depth, part in enumerate(parts):
+        m = _PART.match(part)
+        if not m:
+            raise SceneError("--set", item, f"bad key path {path!r}", source)
+        name, index = m.group(1), m.group(2)
+        walked.append(part)
+        last = depth == len(parts) - 1
+        if index is not None:
+            seq = node.get(name)
+            if not isinstance(seq, list) or int(index) >= len(seq):
+                size = len(seq) if isinstance(seq, list) else 0
+                raise SceneError(".".join(walked), MISSING,
+                                 f"no such entry: the scene has {size} {name} entries", source)
+            if last:
+                raise SceneError(".".join(walked), MISSING, "give a key inside the entry",
+                                 source)
+            node = seq[int(index)]
+        elif last:
+            node[name] = parse_value(text.strip())
+        else:
+            node = node.setdefault(name, {})
+            if not isinstance(node, dict):
+                raise SceneError(".".join(walked), node, "not a table", source)
+
+
+# -- validation ------------------------------------------------------------
+
+def _hints(cls) -> dict:
+    return typing.get_type_hints(cls)
+
+
+def _is_vector(tp) -> bool:
+    args = typing.get_args(tp)
+    if type(None) in args:
+        tp = next(a for a in args if a is not type(None))
+    return typing.get_origin(tp) is tuple
+
+
+def _number(path, value, md, integer=False):
+    kind = "an integer" if integer else "a number"
+    if isinstance(value, bool) or not isinstance(value, int | float) or (
+            integer and not isinstance(value, int)):
+        raise SceneError(path, value, _allowed(md, kind))
+    if not math.isfinite(value):
+        raise SceneError(path, value, _allowed(md, "a finite number"))
+    lo, hi = md.get("lo"), md.get("hi")
+    if lo is not None and (value < lo or (md.get("lo_open") and value == lo)):
+        raise SceneError(path, value, _allowed(md, kind))
+    if hi is not None and value > hi:
+        raise SceneError(path, value, _allowed(md, kind))
+    if md.get("choices") and value not in md["choices"]:
+        raise SceneError(path, value, _allowed(md, kind))
+    return value if integer else float(value)
+
+
+def _allowed(md: dict, kind: str) -> str:
+    parts = [kind]
+    if md.get("choices"):
+        parts = ["one of " + ", ".join(repr(c) for c in md["choices"])]
+    lo, hi = md.get("lo"), md.get("hi")
+    if lo is not None:
+        parts.append(f"{'>' if md.get('lo_open') else '>='} {lo:g}")
+    if hi is not None:
+        parts.append(f"<= {hi:g}")
+    unit = f" ({md['unit']})" if md.get("unit") else ""
+    return "allowed " + " ".join(parts[:1]) + (", " + " and ".join(parts[1:]) if parts[1:]
+                                                else "") + unit
+
+
+def _value(path: str, value, tp, md: dict, dim: int):
+    if is_dataclass(tp):
+        return _section(path, value, tp, dim)
+    origin = typing.get_origin(tp)
+    if origin is list:
+        (item,) = typing.get_args(tp)
+        if not isinstance(value, list):
+            raise SceneError(path, value, "an array of tables ([[...]] entries)")
+        return [_section(f"{path}[{i}]", v, item, dim) for i, v in enumerate(value)]
+    if md.get("vector"):
+        if value is None:
+            return None
+        if not isinstance(value, list | tuple) or len(value) != dim:
+            raise SceneError(path, value, f"allowed a list of {dim} numbers ({md['unit']})")
+        return tuple(_number(f"{path}[{i}]", v, {"unit": md["unit"]})
+                     for i, v in enumerate(value))
+    if origin is tuple:  # a list of strings, e.g. output.fields
+        if not isinstance(value, list | tuple) or not all(isinstance(v, str) for v in value):
+            raise SceneError(path, value, "a list of strings")
+        bad = [v for v in value if v not in md["choices"]]
+        if bad:
+            raise SceneError(path, bad[0], "allowed " + ", ".join(md["choices"]))
+        return tuple(value)
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise SceneError(path, value, "allowed true or false")
+        return value
+    if tp is int:
+        return _number(path, value, md, integer=True)
+    if tp is float:
+        return _number(path, value, md)
+    if tp is str:
+        if not isinstance(value, str):
+            raise SceneError(path, value, _allowed(md, "a string"))
+        if md.get("choices") and value not in md["choices"]:
+            close = difflib.get_close_matches(value, md["choices"], n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise SceneError(path, value, "allowed " + ", ".join(md["choices"]) + hint)
+        return value
+    raise TypeError(f"scene schema: unhandled type {tp} at {path}")  # a bug, not user input
+
+
+def _section(path: str, raw, cls, dim: int):
+    if not isinstance(raw, dict):
+        raise SceneError(path, raw, "a table")
+    hints = _hints(cls)
+    names = [f.name for f in fields(cls)]
+    for k in raw:
+        if k not in names:
+            close = difflib.get_close_matches(k, names, n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            where = f"{path}.{k}" if path else k
+            raise SceneError(where, MISSING, f"unknown key{hint}; allowed: " + ", ".join(names))
+    values = {}
+    for f in fields(cls):
+        where = f"{path}.{f.name}" if path else f.name
+        if f.name in raw:
+            values[f.name] = _value(where, raw[f.name], hints[f.name], dict(f.metadata), dim)
+        elif f.default is MISSING and f.default_factory is MISSING:
+            raise SceneError(where, MISSING, "required: " + (f.metadata.get("doc") or "a value"))
+    return cls(**values)
+
+
+def validate(raw: dict, source: str | None = None) -> Scene:
+    """Turn a raw scene dict into a checked :class:`Scene`, or raise :class:`SceneError`."""
+    try:
+        if not isinstance(raw, dict):
+            raise SceneError("scene", raw, "a table")
+        dim_md = dict(next(f for f in fields(Scene) if f.name == "dim").metadata)
+        if "dim" not in raw:
+            raise SceneError("dim", MISSING, "required: 2 or 3")
+        dim = _number("dim", raw["dim"], dim_md, integer=True)
+        scene = _section("", raw, Scene, dim)
+        _cross_checks(scene)
+        return scene
+    except SceneError as err:
+        raise err.at(source) from None
+
+
+def _lattice(block: FluidBlock) -> np.ndarray:
+    from .build import lattice_points
+
+    return lattice_points(block.lo, block.hi, block.spacing)
+
+
+def _cross_checks(scene: Scene) -> None:
+    d = scene.dim
+    dom: Domain = scene.domain
+    for ax in range(d):
+        if not dom.hi[ax] > dom.lo[ax]:
+            raise SceneError(f"domain.hi[{ax}]", dom.hi[ax], f"must be > domain.lo[{ax}] = "
+                             f"{dom.lo[ax]:g} (m)")
+    if not scene.fluid:
+        raise SceneError("fluid", [], "at least one [[fluid]] block")
+    points = []
+    for i, b in enumerate(scene.fluid):
+        for ax in range(d):
+            if not b.hi[ax] > b.lo[ax]:
+                raise SceneError(f"fluid[{i}].hi[{ax}]", b.hi[ax],
+                                 f"must be > fluid[{i}].lo[{ax}] = {b.lo[ax]:g} (m)")
+            tol = 1e-9 * (dom.hi[ax] - dom.lo[ax])
+            if b.lo[ax] < dom.lo[ax] - tol:
+                raise SceneError(f"fluid[{i}].lo[{ax}]", b.lo[ax],
+                                 f"outside the domain: must be >= domain.lo[{ax}] = "
+                                 f"{dom.lo[ax]:g} (m)")
+            if b.hi[ax] > dom.hi[ax] + tol:
+                raise SceneError(f"fluid[{i}].hi[{ax}]", b.hi[ax],
+                                 f"outside the domain: must be <= domain.hi[{ax}] = "
+                                 f"{dom.hi[ax]:g} (m)")
+        pts = _lattice(b)
+        if len(pts) == 0:
+            raise SceneError(f"fluid[{i}].spacing", b.spacing,
+                             "larger than the block: the block holds no particle")
+        points.append(pts)
+    _check_overlaps(scene, points)
+    if len(scene.gravity_vector()) != d:
+        raise SceneError("gravity", scene.gravity, f"allowed a list of {d} numbers (m/s^2)")
+    scene.sound_speed()
+    _check_dt(scene)
+
+
+def _check_overlaps(scene: Scene, points: list[np.ndarray]) -> None:
+    from scipy.spatial import cKDTree
+
+    trees = [cKDTree(p) for p in points]
+    for j in range(len(points)):
+        for i in range(j):
+            gap = 0.5 * min(scene.fluid[i].spacing, scene.fluid[j].spacing)
+            dist, _ = trees[i].query(points[j], k=1, distance_upper_bound=gap)
+            close = np.isfinite(dist)
+            if close.any():
+                raise SceneError(f"fluid[{j}]", MISSING,
+                                 f"overlaps fluid[{i}]: {int(close.sum())} particles closer "
+                                 f"than half a spacing ({gap:g} m); move or shrink a block")
+
+
+def _check_dt(scene: Scene) -> None:
+    from .timestep import limits
+
+    dt = scene.solver.dt
+    if dt <= 0:
+        return
+    vmax = max(math.sqrt(sum(u * u for u in b.velocity)) if b.velocity else 0.0
+               for b in scene.fluid)
+    g = math.sqrt(sum(x * x for x in scene.gravity_vector()))
+    lim = limits(scene.spacing, scene.sound_speed(), scene.material.viscosity, vmax, g,
+                 scene.solver.cfl)
+    if dt > 2.0 * lim["dt"] and not scene.solver.force_dt:
+        which = min((v, n) for n, v in lim.items() if n != "dt")[1]
+        raise SceneError("solver.dt", dt, f"the CFL estimate is {lim['dt']:.3g} s (limited by "
+                         f"{which}); a dt above twice it will blow up: use solver.dt <= "
+                         f"{2 * lim['dt']:.3g}, 0 for adaptive, or set solver.force_dt = true")
+
+
+# -- writing ---------------------------------------------------------------
+
+def to_dict(scene: Scene, resolve: bool = True) -> dict:
+    """The scene as a TOML-ready dict; ``resolve`` fills derived defaults in.
+
+    Resolved: gravity, sound speed and block velocities are written as the
+    numbers the run uses, so the file repeats the run exactly.
+    """
+    def conv(obj):
+        if is_dataclass(obj):
+            out = {}
+            for f in fields(obj):
+                v = getattr(obj, f.name)
+                if v is None:
+                    continue
+                out[f.name] = conv(v)
+            return out
+        if isinstance(obj, list | tuple):
+            return [conv(v) for v in obj]
+        return obj
+
+    out = conv(copy.deepcopy(scene))
+    if resolve:
+        out["gravity"] = list(scene.gravity_vector())
+        out["material"]["sound_speed"] = scene.sound_speed()
+        for b in out["fluid"]:
+            b.setdefault("velocity", [0.0] * scene.dim)
+    return out
+
+
+def dumps(scene: Scene) -> str:
+    """The resolved scene as TOML text."""
+    import tomli_w
+
+    return tomli_w.dumps(to_dict(scene))
