@@ -1,0 +1,109 @@
+"""One throughput measurement in a fresh process (started by :mod:`benchmarks.throughput`).
+
+    python -m benchmarks._throughput_worker '{"walls": "clamp", "threads": 1, ...}'
+
+The JSON argument gives ``spacing``, ``width``, ``tank`` (m), ``walls``,
+``threads``, ``dt`` (s, fixed) and ``steps``. The worker times, with
+``time.perf_counter`` (wall clock, s):
+
+- ``import_s``: ``import telesph`` (numba included);
+- ``setup_s``: building the scene and the :class:`telesph.Simulation` (in a
+  new process this includes numba's one-off start-up on its first dispatch,
+  the lattice-mass kernel's);
+- ``first_step_s``: the first ``sim.step()``, which compiles the numba kernels
+  or loads them from the on-disk cache;
+- ``timed_s``: the next ``steps`` steps, and each of them in ``step_s``;
+
+and prints one JSON object on the last line of stdout. ``particle_steps_per_s``
+is fluid particles x steps / ``timed_s``; ``cpu_s`` is the process CPU time
+(all threads, s) of the timed steps. Nothing is written to disk.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+import warnings
+
+
+def measure(cfg: dict) -> dict:
+    """Run the measurement described by ``cfg``; returns the result dict (units in names)."""
+    t0 = time.perf_counter()
+    import numba
+
+    import telesph
+    from telesph import PHASE_FLUID, PHASE_WALL, Simulation, scenes
+
+    import_s = time.perf_counter() - t0
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        t0 = time.perf_counter()
+        scene = scenes.dam_break(dim=3, spacing=cfg["spacing"], width=cfg["width"],
+                                 tank=cfg["tank"], walls=cfg["walls"], dt=cfg["dt"],
+                                 threads=cfg["threads"])
+        sim = Simulation(scene)
+        setup_s = time.perf_counter() - t0
+
+        t0 = time.perf_counter()
+        sim.step()
+        first_step_s = time.perf_counter() - t0
+
+        steps = int(cfg["steps"])
+        step_s = []
+        cpu0 = time.process_time()
+        t_start = time.perf_counter()
+        for _ in range(steps):
+            t0 = time.perf_counter()
+            sim.step()
+            step_s.append(time.perf_counter() - t0)
+        timed_s = time.perf_counter() - t_start
+        cpu_s = time.process_time() - cpu0
+
+    fluid = sim.particles.count(PHASE_FLUID)
+    try:
+        layer = numba.threading_layer()
+    except ValueError:  # no parallel kernel ran
+        layer = None
+    return {
+        "walls": cfg["walls"],
+        "threads_requested": cfg["threads"],
+        "threads": sim.threads,
+        "numba_threads": numba.get_num_threads(),
+        "telesph_threads": telesph.get_threads(),
+        "threading_layer": layer,
+        "numba_cache_dir": os.environ.get("NUMBA_CACHE_DIR"),
+        "telesph_file": telesph.__file__,
+        "fluid_particles": fluid,
+        "wall_particles": sim.particles.count(PHASE_WALL),
+        "dt_s": sim.dt,
+        "steps": steps,
+        "import_s": import_s,
+        "setup_s": setup_s,
+        "first_step_s": first_step_s,
+        "timed_s": timed_s,
+        "cpu_s": cpu_s,
+        "step_s": step_s,
+        "s_per_step": timed_s / steps,
+        "particle_steps_per_s": fluid * steps / timed_s,
+        "sim_time_s": sim.t,
+        "v_max_m_per_s": sim.v_max,
+        "warnings": [str(w.message) for w in caught],
+    }
+
+
+def main(argv: list[str]) -> int:
+    """Parse the JSON config in ``argv[0]``, measure, print the result as one JSON line."""
+    if len(argv) != 1:
+        print(__doc__, file=sys.stderr)
+        return 2
+    result = measure(json.loads(argv[0]))
+    sys.stdout.write("\n" + json.dumps(result) + "\n")
+    sys.stdout.flush()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
