@@ -134,3 +134,15 @@ def test_cli_reports_user_mistakes_without_traceback(tiny):
     assert r.returncode == 2
     assert "Traceback" not in r.stderr
     assert r.stderr.strip().count("\n") == 0 and "did you mean 'dt'" in r.stderr
+
+
+def test_scene_reference_doc_is_current_and_complete():
+    from pathlib import Path
+
+    from telesph.scenedoc import reference
+
+    doc = Path(__file__).resolve().parent.parent / "docs" / "scenes.md"
+    assert doc.read_text() == reference(), "regenerate: python -m telesph.scenedoc > docs/scenes.md"
+    for line in reference().splitlines():
+        if line.startswith("| `"):
+            assert line.rstrip().split("|")[-2].strip(), f"undocumented key: {line}"

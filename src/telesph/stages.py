@@ -125,8 +125,9 @@ def _divergence(sim: Simulation, vmax: float) -> Divergence:
         cause = (f"speed {vmax:.4g} m/s passed the bound solver.max_speed = "
                  f"{sim.max_speed:.4g} m/s")
     pids = [int(p) for p in P["pid"][bad][np.argsort(-np.nan_to_num(v[bad], nan=np.inf))]]
-    last = sim.dt if sim.dt > 0 else sim.dt_estimate()
-    return Divergence(sim.step_count, sim.t, cause, pids, 0.5 * last)
+    suggested = 0.5 * sim.dt if sim.dt > 0 else np.inf
+    estimate = sim.dt_limits(0.0, float(np.linalg.norm(sim.k.gravity)))["dt"]  # CFL at rest
+    return Divergence(sim.step_count, sim.t, cause, pids, min(suggested, estimate))
 
 
 def _integrate(sim: Simulation) -> None:
