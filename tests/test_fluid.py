@@ -56,17 +56,23 @@ def test_equations_of_state():
     rho = np.array([900.0, 1000.0, 1100.0])
     rho0 = np.full(3, 1000.0)
     phase = np.zeros(3, dtype=np.int32)
-    p = np.zeros(3)
-    pressure(rho, rho0, phase, 3, 0, 4.0, 7.0, False, p)
-    assert np.allclose(p, [-400.0, 0.0, 400.0])
-    pressure(rho, rho0, phase, 3, 0, 4.0, 7.0, True, p)
+    p, p_bb = np.zeros(3), np.zeros(3)
+    pressure(rho, rho0, rho0, phase, 3, 0, 4.0, 7.0, False, p, p_bb)
+    assert np.allclose(p, [-400.0, 0.0, 400.0]) and np.array_equal(p, p_bb)
+    pressure(rho, rho0, rho0, phase, 3, 0, 4.0, 7.0, True, p, p_bb)
     assert np.allclose(p, [0.0, 0.0, 400.0])
-    pressure(rho, rho0, phase, 3, 1, 4.0, 7.0, False, p)
+    pressure(rho, rho0, rho0, phase, 3, 1, 4.0, 7.0, False, p, p_bb)
     B = 1000.0 * 4.0 / 7.0
     assert np.allclose(p, B * ((rho / rho0) ** 7 - 1))
     # Tait's slope at rest is c^2, like the linear EOS
-    pressure(np.array([1000.001]), rho0[:1], phase[:1], 1, 1, 4.0, 7.0, False, p[:1])
+    pressure(np.array([1000.001]), rho0[:1], rho0[:1], phase[:1], 1, 1, 4.0, 7.0, False, p[:1],
+             p_bb[:1])
     assert p[0] / 0.001 == pytest.approx(4.0, rel=1e-4)
+    # a body particle (phase 1) gets a second pressure from its body-body threshold
+    body = np.ones(1, dtype=np.int32)
+    pressure(np.array([1000.0]), np.array([800.0]), np.array([1000.0]), body, 1, 0, 4.0, 7.0,
+             False, p[:1], p_bb[:1])
+    assert p[0] == pytest.approx(800.0) and p_bb[0] == 0.0
 
 
 def column_slope(sim, spacing):

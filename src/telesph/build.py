@@ -3,15 +3,17 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import MISSING, dataclass
 
 import numpy as np
 
+from . import bodies, shapes
+from .bodies import BodySet
 from .fluid import DENSITY_MODES, EOS_MODES, PRESSURE_FORMS, density, lattice_mass
 from .grid import BucketGrid
-from .kernels import kernel_constants
+from .kernels import kernel_constants, lattice_sum
 from .particles import PHASE_FLUID, PHASE_WALL, Particles
-from .scene import Scene
+from .scene import Body, Scene, SceneError
 
 
 @dataclass
@@ -105,10 +107,124 @@ def add_wall_particles(scene: Scene, k: Constants, particles: Particles) -> None
         inv = np.empty_like(rho)
         inv[order] = 1.0 / rho
         particles.arrays["m"][s] = rho0 * inv
+        particles.arrays["vol"][s] = inv
 
 
-def build(scene: Scene) -> tuple[Particles, Constants]:
-    """Check a scene and create its particles: fluid blocks, then wall particles."""
+def body_positions(body: Body, dim: int) -> np.ndarray:
+    """Initial particle positions (k, dim) of one body, m."""
+    if body.shape == "box":
+        return shapes.box(body.lo, body.hi, body.spacing)
+    if body.shape == "sphere":
+        return shapes.sphere(body.center, body.radius, body.spacing)
+    if body.shape in ("shell", "cap"):
+        angle = body.cap_angle if body.shape == "cap" else 180.0
+        return shapes.shell(body.center, body.radius, body.layers, body.spacing, dim, angle)
+    if body.shape == "sheet":
+        return shapes.sheet(body.center, body.size, body.layers, body.spacing)
+    return shapes.from_file(body.file, dim)
+
+
+def body_pinned(body: Body, x: np.ndarray) -> np.ndarray:
+    """Mask of the body's pinned particles."""
+    if body.pin == "rim":
+        if body.shape == "sheet":
+            return shapes.sheet_rim(x, body.center, body.size, body.spacing)
+        return shapes.cap_rim(x, body.center, body.spacing)
+    if body.pin == "region":
+        lo, hi = np.asarray(body.pin_lo), np.asarray(body.pin_hi)
+        return np.all((x >= lo) & (x <= hi), axis=1)
+    return np.zeros(len(x), bool)
+
+
+def body_mass(scene: Scene, k: Constants, body: Body) -> tuple[float, float]:
+    """Particle mass (kg) and base rest density (kg/m^3) of a body (METHOD.md 7.1).
+
+    ``material.mass = "spacing"``: m = s rho0 l_b^d, rest density s rho0 (the
+    natural reading). ``"lattice"``: m = s m_f (l_b / l)^d, so that body and
+    fluid have the mass density ratio s whatever the kernel's lattice sums,
+    and the rest density is what the body's own lattice sums to.
+    """
+    s, d = body.specific_gravity, scene.dim
+    if scene.material.mass == "spacing":
+        return s * scene.material.rest_density * body.spacing**d, s * scene.material.rest_density
+    m = s * k.fluid_mass * (body.spacing / scene.spacing) ** d
+    return m, m * lattice_sum(k.kc, d, body.spacing)
+
+
+def spring_radius(scene: Scene, body: Body) -> float:
+    """The connection radius h_spr (m)."""
+    return body.h_spr * (body.spacing if body.h_spr_of == "body" else scene.spacing)
+
+
+def add_bodies(scene: Scene, k: Constants, particles: Particles) -> BodySet | None:
+    """Create every body's particles and the spring network (built once, cKDTree)."""
+    if not scene.body:
+        return None
+    nb = len(scene.body)
+    pairs, r0s, groups = [], [], []
+    per_phase = {name: np.zeros(nb + 1, dtype=np.int8) for name in
+                 ("exact_rate", "lower_f", "lower_b", "lower_v", "body_pressure", "collide")}
+    kk, dd, diam = np.zeros(nb + 1), np.zeros(nb + 1), np.zeros(nb + 1)
+    for bi, body in enumerate(scene.body):
+        phase = bi + 1
+        x = body_positions(body, scene.dim)
+        mass, rho0 = body_mass(scene, k, body)
+        s = particles.add(x, mass=mass, rest_density=rho0, phase=phase, v=body.velocity,
+                          pinned=body_pinned(body, x))
+        first = int(particles.arrays["pid"][s.start])
+        local = bodies.spring_pairs(x, spring_radius(scene, body))
+        r0 = np.linalg.norm(x[local[:, 1]] - x[local[:, 0]], axis=1)
+        group = np.full(len(local), -1, dtype=np.int64)
+        for g, act in enumerate(scene.actuation):
+            if act.body != bi:
+                continue
+            chosen = np.ones(len(local), bool)
+            if act.region_lo is not None:
+                inside = np.all((x >= act.region_lo) & (x <= act.region_hi), axis=1)
+                chosen = inside[local[:, 0]] & inside[local[:, 1]]
+            if np.any(group[chosen] >= 0):
+                other = int(group[chosen][group[chosen] >= 0][0])
+                raise SceneError(f"actuation[{g}]", MISSING, f"selects springs already driven "
+                                 f"by actuation[{other}]: make the regions disjoint")
+            group[chosen] = g
+        pairs.append(local + first)
+        r0s.append(r0)
+        groups.append(group)
+        kk[phase], dd[phase], diam[phase] = body.k, body.d, body.spacing
+        f, b, v = bodies.LDENS_EFFECT[body.ldens]
+        per_phase["lower_f"][phase], per_phase["lower_b"][phase] = f, b
+        per_phase["lower_v"][phase] = v
+        per_phase["exact_rate"][phase] = body.damper == "exact"
+        per_phase["body_pressure"][phase] = body.body_pressure
+        per_phase["collide"][phase] = body.collisions
+    npid = particles._next_pid
+    start, other, r0, group = bodies.csr_from_pairs(
+        np.concatenate(pairs), np.concatenate(r0s), np.concatenate(groups), npid)
+    return BodySet(count=nb, spr_start=start, spr_other=other, spr_r0=r0, spr_group=group,
+                   k=kk, d=dd, diameter=diam, slot=np.zeros(npid, dtype=np.int64), **per_phase)
+
+
+def carve_fluid(scene: Scene, particles: Particles) -> None:
+    """Remove fluid particles closer than (l + l_b)/2 + gap l to a body particle."""
+    from scipy.spatial import cKDTree
+
+    P = particles
+    fluid = np.flatnonzero(P["phase"] == PHASE_FLUID)
+    if not len(fluid):
+        return
+    drop = np.zeros(P.n, bool)
+    tree = cKDTree(P.x[fluid])
+    for bi, body in enumerate(scene.body):
+        reach = 0.5 * (scene.spacing + body.spacing) + body.gap * scene.spacing
+        xb = P.x[P["phase"] == bi + 1]
+        for hits in tree.query_ball_point(xb, reach - 1e-9 * reach):
+            drop[fluid[hits]] = True
+    if drop.any():
+        P.keep(np.flatnonzero(~drop))
+
+
+def build(scene: Scene) -> tuple[Particles, Constants, BodySet | None]:
+    """Check a scene and create its particles: fluid blocks, bodies, then wall particles."""
     scene.check()
     k = constants(scene)
     dtype = np.float32 if scene.solver.precision == "float32" else np.float64
@@ -121,6 +237,9 @@ def build(scene: Scene) -> tuple[Particles, Constants]:
         else:
             mass = k.fluid_mass * (b.spacing / scene.spacing) ** scene.dim
         particles.add(pts, mass=mass, rest_density=rho0, phase=PHASE_FLUID, v=b.velocity)
+    body_set = add_bodies(scene, k, particles)
+    if body_set is not None:
+        carve_fluid(scene, particles)
     if scene.walls.model == "particles":
         add_wall_particles(scene, k, particles)
-    return particles, k
+    return particles, k, body_set

@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import prange
+from numba import njit, prange
 
 from .kernels import dw_pressure, lap_viscosity, w_density
 from .parallel import parallel_kernel
@@ -33,57 +33,68 @@ PRESSURE_FORMS = {"paper": 0, "consistent": 1}
 
 
 @parallel_kernel
-def density(x, m, rho0, phase, n, nb_start, nb_index, kc, mode, rho):
-    """Step 3: summed density of every non-wall particle, kg/m^3."""
+def density(x, m, vol, phase, n, nb_start, nb_index, kc, mode, rho):
+    """Step 3: summed density of every non-wall particle, kg/m^3.
+
+    mode 0: rho_i = sum_j m_j W_ij; mode 1: rho_i = (m_i / V_i) sum_j V_j W_ij
+    with V the rest volumes ``vol`` (m^d).
+    """
     w0 = w_density(0.0, kc)
     for i in prange(n):
         if phase[i] < 0:
             continue
-        if mode == 0:
-            s = m[i] * w0
-        else:
-            s = m[i] / rho0[i] * w0
+        s = (m[i] if mode == 0 else vol[i]) * w0
         for k in range(nb_start[i], nb_start[i + 1]):
             j = nb_index[k]
             rx = x[i, 0] - x[j, 0]
             ry = x[i, 1] - x[j, 1]
             rz = x[i, 2] - x[j, 2]
             w = w_density(math.sqrt(rx * rx + ry * ry + rz * rz), kc)
-            if mode == 0:
-                s += m[j] * w
-            else:
-                s += m[j] / rho0[j] * w
-        rho[i] = s if mode == 0 else rho0[i] * s
+            s += (m[j] if mode == 0 else vol[j]) * w
+        rho[i] = s if mode == 0 else m[i] / vol[i] * s
+
+
+@njit(inline="always", cache=True)
+def _eos(rho, rho0, eos, stiffness, gamma, clamp):
+    if eos == 0:
+        p = stiffness * (rho - rho0)
+    else:
+        p = rho0 * stiffness / gamma * ((rho / rho0) ** gamma - 1.0)
+    if clamp and p < 0.0:
+        p = 0.0
+    return p
 
 
 @parallel_kernel
-def pressure(rho, rho0, phase, n, eos, stiffness, gamma, clamp, p):
+def pressure(rho, rho0, rho0_bb, phase, n, eos, stiffness, gamma, clamp, p, p_bb):
     """Step 6: pressure from the equation of state, Pa.
 
-    Linear: ``stiffness`` is k_press = c^2 (m^2/s^2). Tait: ``stiffness`` is
-    c^2 and B = rho0 c^2 / gamma.
+    ``p`` uses the threshold ``rho0`` (what fluid sees), ``p_bb`` the body-body
+    threshold ``rho0_bb`` (body particles only). Linear: p = c^2 (rho - rho0),
+    ``stiffness`` = c^2 (m^2/s^2); Tait: B = rho0 c^2 / gamma.
     """
     for i in prange(n):
         if phase[i] < 0:
             p[i] = 0.0
+            p_bb[i] = 0.0
             continue
-        if eos == 0:
-            pi = stiffness * (rho[i] - rho0[i])
+        p[i] = _eos(rho[i], rho0[i], eos, stiffness, gamma, clamp)
+        if phase[i] > 0:
+            p_bb[i] = _eos(rho[i], rho0_bb[i], eos, stiffness, gamma, clamp)
         else:
-            pi = rho0[i] * stiffness / gamma * ((rho[i] / rho0[i]) ** gamma - 1.0)
-        if clamp and pi < 0.0:
-            pi = 0.0
-        p[i] = pi
+            p_bb[i] = p[i]
 
 
 @parallel_kernel
-def pressure_viscosity_acceleration(x, v, m, rho, p, phase, n, nb_start, nb_index, kc,
-                                    form, mu, wall_viscosity, a):
+def pressure_viscosity_acceleration(x, v, m, rho, p, p_bb, phase, n, nb_start, nb_index, kc,
+                                    form, mu, wall_viscosity, body_pressure, a):
     """Steps 7, 8 and the first half of 11: a_i = (f_press + f_vis) / rho_i, m/s^2.
 
     ``mu`` is the dynamic viscosity nu * rho0 (Pa s). Wall neighbours mirror
     p_i and rho_i and, when ``wall_viscosity`` is set, act as no-slip
-    particles at rest in the viscosity sum.
+    particles at rest in the viscosity sum. A pair of body particles uses
+    ``p_bb`` and feels pressure only when ``body_pressure[phase]`` is set for
+    both bodies (int8 per phase); every other pair uses ``p``.
     """
     eps2 = (1e-9 * kc[1]) ** 2
     for i in prange(n):
@@ -93,7 +104,6 @@ def pressure_viscosity_acceleration(x, v, m, rho, p, phase, n, nb_start, nb_inde
         if phase[i] < 0:
             continue
         rhoi = rho[i]
-        pi = p[i]
         ax = 0.0
         ay = 0.0
         az = 0.0
@@ -107,21 +117,30 @@ def pressure_viscosity_acceleration(x, v, m, rho, p, phase, n, nb_start, nb_inde
                 continue  # coincident: no direction to push along
             r = math.sqrt(r2)
             wall = phase[j] < 0
+            push = True
             if wall:
+                pi = p[i]
                 pj = pi
                 rhoj = rhoi
+            elif phase[i] > 0 and phase[j] > 0:
+                pi = p_bb[i]
+                pj = p_bb[j]
+                rhoj = rho[j]
+                push = body_pressure[phase[i]] != 0 and body_pressure[phase[j]] != 0
             else:
+                pi = p[i]
                 pj = p[j]
                 rhoj = rho[j]
-            # grad_i W(|x_i - x_j|) = W'(r) (x_i - x_j) / r
-            g = dw_pressure(r, kc) / r
-            if form == 0:
-                c = -m[j] * (pi + pj) / (2.0 * rhoj * rhoi)
-            else:
-                c = -m[j] * (pi / (rhoi * rhoi) + pj / (rhoj * rhoj))
-            ax += c * g * rx
-            ay += c * g * ry
-            az += c * g * rz
+            if push:
+                # grad_i W(|x_i - x_j|) = W'(r) (x_i - x_j) / r
+                g = dw_pressure(r, kc) / r
+                if form == 0:
+                    c = -m[j] * (pi + pj) / (2.0 * rhoj * rhoi)
+                else:
+                    c = -m[j] * (pi / (rhoi * rhoi) + pj / (rhoj * rhoj))
+                ax += c * g * rx
+                ay += c * g * ry
+                az += c * g * rz
             if mu != 0.0 and (not wall or wall_viscosity):
                 cv = mu * m[j] / (rhoj * rhoi) * lap_viscosity(r, kc)
                 if wall:

@@ -16,6 +16,7 @@ from .parallel import parallel_kernel
 
 PHASE_FLUID = 0
 PHASE_WALL = -1
+# body k (k = 1, 2, ...) has phase k
 
 # name -> (per-particle shape suffix, dtype kind): "f" follows the precision.
 FIELDS: dict[str, tuple[tuple[int, ...], str]] = {
@@ -24,9 +25,13 @@ FIELDS: dict[str, tuple[tuple[int, ...], str]] = {
     "a": ((3,), "f"),  # acceleration, m/s^2
     "m": ((), "f"),  # mass, kg (walls: rho0 V_b)
     "rho": ((), "f"),  # summed density, kg/m^3
-    "p": ((), "f"),  # pressure, Pa
-    "rho0": ((), "f"),  # current rest density (density threshold), kg/m^3
+    "p": ((), "f"),  # pressure toward fluid (and the particle's own), Pa
+    "p_bb": ((), "f"),  # body particles: pressure toward other body particles, Pa
+    "rho0": ((), "f"),  # current rest density (density threshold) toward fluid, kg/m^3
+    "rho0_bb": ((), "f"),  # body particles: threshold toward body particles, kg/m^3
     "rho0_base": ((), "f"),  # base rest density, kg/m^3
+    "vol": ((), "f"),  # rest volume in density sums (volume summation), m^d
+    "ldens": ((), "f"),  # body particles: L^dens (8)-(10); 1 otherwise
     "phase": ((), "i4"),  # 0 fluid, -1 wall, k > 0 body k
     "pinned": ((), "?"),  # skips integration, collisions and walls
     "pid": ((), "i8"),  # stable id, for ParaView and for following particles
@@ -105,9 +110,13 @@ class Particles:
         A["a"][s] = 0.0
         A["m"][s] = mass
         A["rho0"][s] = rest_density
+        A["rho0_bb"][s] = rest_density
         A["rho0_base"][s] = rest_density
+        A["vol"][s] = A["m"][s] / A["rho0"][s]
+        A["ldens"][s] = 1.0
         A["rho"][s] = rest_density
         A["p"][s] = 0.0
+        A["p_bb"][s] = 0.0
         A["phase"][s] = phase
         A["pinned"][s] = pinned
         A["pid"][s] = np.arange(self._next_pid, self._next_pid + k)
@@ -123,6 +132,14 @@ class Particles:
             if scratch is None or scratch.shape[0] < n:
                 scratch = self._scratch[name] = np.empty_like(arr)
             _gather_rows(arr, order, n, scratch)
+
+    def keep(self, rows: np.ndarray) -> None:
+        """Keep only the live particles at ``rows`` (in that order); the rest are removed."""
+        rows = np.ascontiguousarray(rows, dtype=np.int64)
+        if rows.size and (rows.min() < 0 or rows.max() >= self.n):
+            raise IndexError("rows outside the live particles")
+        self.n = len(rows)
+        self.permute(rows)
 
     def __getitem__(self, name: str) -> np.ndarray:
         """Live view of one field: vectors as (n, dim), scalars as (n,)."""

@@ -126,10 +126,98 @@ class Solver:
     threads: int = key(0, doc="numba threads; 0: all cores", lo=0)
     serial: bool = key(False, doc="run the serial variant of every kernel")
     sort_every: int = key(1, doc="reorder particles in memory by cell every N steps", lo=1)
+    spacing: float = key(0.0, "m", "the fluid spacing l that sets h = support_ratio l; 0: the "
+                         "smallest [[fluid]] block's (required without blocks)", lo=0.0)
+
+
+BODY_SHAPES = ("box", "sphere", "shell", "cap", "sheet", "points")
+LDENS_VARIANTS = ("body_fluid", "off", "literal", "rest_volume")
+
+
+@dataclass
+class Body:
+    """A telescopic body: particles at their own spacing joined by springs with dampers."""
+
+    shape: str = key(doc="box [lo, hi]; sphere (solid); shell (sphere, `layers` thick); cap "
+                     "(shell within `cap_angle` of the upward pole); sheet (horizontal, `size`, "
+                     "`layers` thick); points (from `file`)", choices=BODY_SHAPES)
+    spacing: float = key(unit="m", doc="body particle spacing l_b (the paper: half the fluid's)",
+                         lo=0.0, lo_open=True)
+    lo: tuple[float, ...] | None = key(None, "m", "box: lower corner", vector=True)
+    hi: tuple[float, ...] | None = key(None, "m", "box: upper corner", vector=True)
+    center: tuple[float, ...] | None = key(None, "m", "sphere, shell, cap, sheet: centre",
+                                           vector=True)
+    radius: float = key(0.0, "m", "sphere, shell, cap: outer radius", lo=0.0)
+    size: tuple[float, ...] | None = key(None, "m", "sheet: extent along each axis (the last "
+                                         "component is ignored: `layers` sets the thickness)",
+                                         vector=True)
+    layers: int = key(1, doc="shell, cap, sheet: particle layers", lo=1, hi=16)
+    cap_angle: float = key(90.0, "deg", "cap: half-angle from the upward pole", lo=0.0,
+                           lo_open=True, hi=180.0)
+    file: str = key("", doc="points: a mesh file meshio reads; its points are the particles")
+    specific_gravity: float = key(1.0, doc="s: mass s rho0 l_b^d, base rest density s rho0",
+                                  lo=0.0, lo_open=True)
+    k: float = key(30.0, "N/m", "spring coefficient", lo=0.0)
+    d: float = key(10.0, "N s/m", "damper coefficient", lo=0.0)
+    h_spr: float = key(2.1, doc="connection radius over l_b (or over l: `h_spr_of`)", lo=1.0,
+                       lo_open=True, hi=10.0)
+    h_spr_of: str = key("body", doc="what h_spr is a ratio of: body (l_b) or fluid (l) spacing",
+                        choices=("body", "fluid"))
+    damper: str = key("upwind", doc="length change: upwind (the paper's predicted length) or "
+                      "exact ((v_q - v_i) . r_hat)", choices=("upwind", "exact"))
+    ldens: str = key("body_fluid", doc="where the stretch-lowered threshold acts: body_fluid "
+                     "(body-fluid pairs), literal (all pairs), rest_volume (rest volume / L in "
+                     "every density sum; needs solver.density = volume), off (conventional "
+                     "mass-spring model)", choices=LDENS_VARIANTS)
+    body_pressure: bool = key(False, doc="SPH pressure between body particles")
+    collisions: bool = key(True, doc="body particles not joined by a spring collide")
+    pin: str = key("none", doc="pinned particles: none, rim (sheet, cap), region (pin_lo, "
+                   "pin_hi)", choices=("none", "rim", "region"))
+    pin_lo: tuple[float, ...] | None = key(None, "m", "pin = region: lower corner", vector=True)
+    pin_hi: tuple[float, ...] | None = key(None, "m", "pin = region: upper corner", vector=True)
+    velocity: tuple[float, ...] | None = key(None, "m/s", "initial velocity", vector=True)
+    gap: float = key(0.25, doc="fluid particles closer than (l + l_b)/2 + gap l to the body are "
+                     "not created (the body displaces the fluid it is placed in)", lo=0.0)
+
+
+@dataclass
+class Actuation:
+    """A force along every spring of a set, following a time schedule (+: contract)."""
+
+    body: int = key(doc="index of the body in [[body]]", lo=0)
+    region_lo: tuple[float, ...] | None = key(None, "m", "only springs with both ends in the "
+                                              "box [region_lo, region_hi] (default all)",
+                                              vector=True)
+    region_hi: tuple[float, ...] | None = key(None, "m", "upper corner of that box",
+                                              vector=True)
+    schedule: str = key("linear", doc="linear: piecewise-linear through (times, forces), "
+                        "constant beyond; pulses: `force` for `duration` every `period` "
+                        "from `start` to `end`", choices=("linear", "pulses"))
+    times: tuple[float, ...] = key(factory=tuple, unit="s", doc="linear: knot times "
+                                   "(increasing)")
+    forces: tuple[float, ...] = key(factory=tuple, unit="N", doc="linear: force at each knot "
+                                    "(+: toward the other end, contract; -: expand)")
+    force: float = key(0.0, "N", "pulses: force of a pulse")
+    start: float = key(0.0, "s", "pulses: first pulse", lo=0.0)
+    period: float = key(1.0, "s", "pulses: time between pulse starts", lo=0.0, lo_open=True)
+    duration: float = key(0.5, "s", "pulses: length of a pulse", lo=0.0, lo_open=True)
+    end: float = key(1e30, "s", "pulses: no pulse starts after this", lo=0.0)
+
+
+@dataclass
+class Tap:
+    """A faucet: emits fluid at a position with a velocity during a time window."""
+
+    position: tuple[float, ...] = key(unit="m", doc="centre of the nozzle", vector=True)
+    velocity: tuple[float, ...] = key(unit="m/s", doc="velocity of the emitted fluid (non-zero)",
+                                      vector=True)
+    radius: float = key(unit="m", doc="nozzle radius", lo=0.0, lo_open=True)
+    end: float = key(unit="s", doc="window end", lo=0.0)
+    start: float = key(0.0, "s", "window start", lo=0.0)
 
 
 FRAME_FIELDS = ("velocity", "density", "pressure", "rest_density", "phase", "id", "acceleration",
-                "mass")
+                "mass", "ldens")
 
 
 @dataclass
@@ -155,6 +243,9 @@ class Scene:
     dim: int = key(doc="dimension", choices=(2, 3))
     domain: Domain = key(doc="the box")
     fluid: list[FluidBlock] = key(factory=list, doc="fluid blocks, [[fluid]] tables")
+    body: list[Body] = key(factory=list, doc="telescopic bodies, [[body]] tables")
+    actuation: list[Actuation] = key(factory=list, doc="spring forces, [[actuation]] tables")
+    tap: list[Tap] = key(factory=list, doc="fluid emitters, [[tap]] tables")
     gravity: tuple[float, ...] | None = key(None, "m/s^2", "gravity; default -9.81 along the "
                                             "last axis", vector=True)
     walls: Walls = key(factory=Walls)
@@ -171,7 +262,12 @@ class Scene:
 
     @property
     def spacing(self) -> float:
-        """The fluid spacing l (m) that sets the support radius: the smallest block's."""
+        """The fluid spacing l (m) that sets the support radius h."""
+        if self.solver.spacing > 0:
+            return self.solver.spacing
+        if not self.fluid:
+            raise SceneError("solver.spacing", 0.0, "required (> 0, m) when the scene has no "
+                             "[[fluid]] block")
         return min(b.spacing for b in self.fluid)
 
     @property
@@ -185,13 +281,15 @@ class Scene:
         if c > 0:
             return c
         g = math.sqrt(sum(x * x for x in self.gravity_vector()))
-        height = max(b.hi[-1] - b.lo[-1] for b in self.fluid)
-        speed = max([math.sqrt(sum(u * u for u in b.velocity)) if b.velocity else 0.0
-                     for b in self.fluid])
+        height = max([b.hi[-1] - b.lo[-1] for b in self.fluid]
+                     + [t.position[-1] - self.domain.lo[-1] for t in self.tap], default=0.0)
+        speeds = [b.velocity for b in self.fluid if b.velocity] + [t.velocity for t in self.tap]
+        speed = max([math.sqrt(sum(u * u for u in v)) for v in speeds], default=0.0)
         c = 10.0 * max(math.sqrt(2.0 * g * height), speed)
         if not c > 0:
             raise SceneError("material.sound_speed", 0.0,
-                             "cannot be derived without gravity or block velocity; give c > 0")
+                             "cannot be derived without gravity, fluid or tap velocity; give "
+                             "c > 0 (m/s)")
         return c
 
     def check(self) -> None:

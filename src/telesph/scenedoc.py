@@ -10,12 +10,14 @@ from __future__ import annotations
 import typing
 from dataclasses import MISSING, fields, is_dataclass
 
-from .scene import Domain, FluidBlock, Material, Output, Scene, Solver, Walls
+from .scene import Actuation, Body, Domain, FluidBlock, Material, Output, Scene, Solver, Tap, Walls
 
 SECTIONS = [("", Scene, "top level"), ("domain", Domain, "[domain]"),
             ("fluid", FluidBlock, "[[fluid]] (one table per block)"), ("walls", Walls, "[walls]"),
             ("material", Material, "[material]"), ("solver", Solver, "[solver]"),
-            ("output", Output, "[output]")]
+            ("output", Output, "[output]"), ("body", Body, "[[body]] (one table per body)"),
+            ("actuation", Actuation, "[[actuation]] (spring forces on a body)"),
+            ("tap", Tap, "[[tap]] (fluid emitters)")]
 
 INTRO = """# Scene files
 

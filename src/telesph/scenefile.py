@@ -247,8 +247,9 @@ def _cross_checks(scene: Scene) -> None:
         if not dom.hi[ax] > dom.lo[ax]:
             raise SceneError(f"domain.hi[{ax}]", dom.hi[ax], f"must be > domain.lo[{ax}] = "
                              f"{dom.lo[ax]:g} (m)")
-    if not scene.fluid:
-        raise SceneError("fluid", [], "at least one [[fluid]] block")
+    if not (scene.fluid or scene.body or scene.tap):
+        raise SceneError("fluid", [], "at least one [[fluid]] block, [[body]] or [[tap]]")
+    _ = scene.spacing  # raises when no block gives it and solver.spacing is 0
     points = []
     for i, b in enumerate(scene.fluid):
         for ax in range(d):
@@ -270,10 +271,89 @@ def _cross_checks(scene: Scene) -> None:
                              "larger than the block: the block holds no particle")
         points.append(pts)
     _check_overlaps(scene, points)
+    _check_bodies(scene)
+    _check_actuation_and_taps(scene)
     if len(scene.gravity_vector()) != d:
         raise SceneError("gravity", scene.gravity, f"allowed a list of {d} numbers (m/s^2)")
     scene.sound_speed()
     _check_dt(scene)
+
+
+NEEDS = {"box": ("lo", "hi"), "sphere": ("center", "radius"), "shell": ("center", "radius"),
+         "cap": ("center", "radius"), "sheet": ("center", "size"), "points": ("file",)}
+
+
+def _check_bodies(scene: Scene) -> None:
+    from scipy.spatial import cKDTree
+
+    from .build import body_positions
+
+    d = scene.dim
+    lo, hi = np.asarray(scene.domain.lo), np.asarray(scene.domain.hi)
+    clouds = []
+    for i, b in enumerate(scene.body):
+        where = f"body[{i}]"
+        for name in NEEDS[b.shape]:
+            if getattr(b, name) in (None, 0.0, ""):
+                raise SceneError(f"{where}.{name}", MISSING, f"required for shape = {b.shape!r}")
+        if b.shape == "points" and not Path(b.file).is_file():
+            raise SceneError(f"{where}.file", b.file, "no such file")
+        if b.pin == "region" and (b.pin_lo is None or b.pin_hi is None):
+            raise SceneError(f"{where}.pin_lo", MISSING, "pin = 'region' needs pin_lo and pin_hi")
+        if b.pin == "rim" and b.shape not in ("sheet", "cap"):
+            raise SceneError(f"{where}.pin", b.pin, "rim is defined for shape sheet or cap; use "
+                             "pin = 'region' for other shapes")
+        if b.ldens == "rest_volume" and scene.solver.density != "volume":
+            raise SceneError(f"{where}.ldens", b.ldens, "needs solver.density = 'volume' (the "
+                             "rest volume enters the density sum only there)")
+        try:
+            x = body_positions(b, d)
+        except (OSError, ValueError) as err:
+            raise SceneError(f"{where}.file", b.file, f"meshio could not read it: {err}") from None
+        if len(x) < 2:
+            raise SceneError(where, MISSING, f"holds {len(x)} particle(s): at least 2 are needed; "
+                             "enlarge it or lower body.spacing")
+        out = np.any((x < lo - 1e-9) | (x > hi + 1e-9), axis=1)
+        if out.any():
+            raise SceneError(where, MISSING, f"{int(out.sum())} particles lie outside the domain "
+                             f"{list(lo)} - {list(hi)}")
+        clouds.append((x, b.spacing))
+    for j in range(len(clouds)):
+        for i in range(j):
+            gap = 0.5 * (clouds[i][1] + clouds[j][1])
+            dist, _ = cKDTree(clouds[i][0]).query(clouds[j][0], distance_upper_bound=gap)
+            if np.isfinite(dist).any():
+                raise SceneError(f"body[{j}]", MISSING, f"overlaps body[{i}]: particles closer "
+                                 f"than their contact distance {gap:g} m")
+
+
+def _check_actuation_and_taps(scene: Scene) -> None:
+    for g, a in enumerate(scene.actuation):
+        where = f"actuation[{g}]"
+        if a.body >= len(scene.body):
+            raise SceneError(f"{where}.body", a.body, f"the scene has {len(scene.body)} bodies "
+                             "(indices from 0)")
+        if (a.region_lo is None) != (a.region_hi is None):
+            raise SceneError(f"{where}.region_lo", a.region_lo, "give both region_lo and "
+                             "region_hi, or neither")
+        if a.schedule == "linear":
+            if len(a.times) != len(a.forces) or not a.times:
+                raise SceneError(f"{where}.forces", list(a.forces), f"one force per time: "
+                                 f"{len(a.times)} times given")
+            if any(t1 <= t0 for t0, t1 in zip(a.times, a.times[1:], strict=False)):
+                raise SceneError(f"{where}.times", list(a.times), "strictly increasing")
+        elif a.duration > a.period:
+            raise SceneError(f"{where}.duration", a.duration, f"<= period = {a.period:g} s")
+    lo, hi = np.asarray(scene.domain.lo), np.asarray(scene.domain.hi)
+    for i, t in enumerate(scene.tap):
+        where = f"tap[{i}]"
+        if not any(v != 0 for v in t.velocity):
+            raise SceneError(f"{where}.velocity", list(t.velocity), "non-zero (m/s)")
+        if not t.end > t.start:
+            raise SceneError(f"{where}.end", t.end, f"> tap start = {t.start:g} s")
+        p = np.asarray(t.position)
+        if np.any(p < lo) or np.any(p > hi):
+            raise SceneError(f"{where}.position", list(t.position), "inside the domain")
 
 
 def _check_overlaps(scene: Scene, points: list[np.ndarray]) -> None:
@@ -297,8 +377,9 @@ def _check_dt(scene: Scene) -> None:
     dt = scene.solver.dt
     if dt <= 0:
         return
-    vmax = max(math.sqrt(sum(u * u for u in b.velocity)) if b.velocity else 0.0
-               for b in scene.fluid)
+    moving = [b.velocity for b in scene.fluid + scene.body if b.velocity]
+    moving += [t.velocity for t in scene.tap]
+    vmax = max([math.sqrt(sum(u * u for u in v)) for v in moving] + [0.0])
     g = math.sqrt(sum(x * x for x in scene.gravity_vector()))
     lim = limits(scene.spacing, scene.sound_speed(), scene.material.viscosity, vmax, g,
                  scene.solver.cfl)

@@ -12,12 +12,13 @@ import time
 
 import numpy as np
 
-from . import parallel, timestep
+from . import bodies, parallel, timestep
 from .build import build
 from .grid import BucketGrid
 from .particles import PHASE_FLUID, PHASE_WALL
 from .scene import Scene
 from .stages import Stage, plan
+from .taps import Emitter
 
 # Search 5^d cells of side h/2: 42 % fewer candidates than 3^d cells of side h,
 # measured 1.7x faster neighbour search on the 50k 3D dam break.
@@ -29,13 +30,26 @@ class Simulation:
 
     def __init__(self, scene: Scene):
         self.scene = scene
-        self.particles, self.k = build(scene)
+        self.particles, self.k, self.bodies = build(scene)
+        self.emitters = [Emitter(tap, self.k.spacing) for tap in scene.tap]
+        self.group_force = np.zeros(len(scene.actuation))  # N, actuation forces at t
+        self.collision_loops = 0  # collision passes in the last step
+        self.collision_contacts = 0  # contacts left after the last pass of the last step
+        if self.bodies is not None:
+            P = self.particles
+            self.spring_dt = bodies.spring_dt_limits(self.bodies, P["m"], P["phase"], P["pid"])
+        else:
+            self.spring_dt = (np.inf, np.inf)
         parallel.set_serial(scene.solver.serial)
         self.threads = parallel.set_threads(scene.solver.threads)
         margin = 2.0 * self.k.h
         lo = self.k.box_lo - margin
         hi = self.k.box_hi + margin
         self.grid = BucketGrid(scene.dim, self.k.h, lo=lo, hi=hi, reach=GRID_REACH)
+        nb = len(scene.body)
+        self.body_pressure = (self.bodies.body_pressure if self.bodies is not None
+                              else np.zeros(nb + 1, dtype=np.int8))
+        self.corr = np.zeros((0, 3))  # collision corrections, grown as needed
         self.stages: list[Stage] = plan(self)
         self.stage_seconds = {s.name: 0.0 for s in self.stages}  # wall time per stage
         self.t = 0.0
@@ -87,6 +101,8 @@ class Simulation:
         state["clock"] = np.array([self.t, self.dt], dtype=np.float64)
         state["counters"] = np.array([self.step_count, self.particles._next_pid,
                                       int(self.warned_dt)], dtype=np.int64)
+        state["taps"] = np.array([[e.t_last, e.travelled, e.emitted] for e in self.emitters],
+                                 dtype=np.float64).reshape(-1, 3)
         return state
 
     def set_state(self, state: dict) -> None:
@@ -100,12 +116,18 @@ class Simulation:
         self.t, self.dt = (float(v) for v in state["clock"])
         step, next_pid, warned = (int(v) for v in state["counters"])
         self.step_count, P._next_pid, self.warned_dt = step, next_pid, bool(warned)
+        for e, (t_last, travelled, emitted) in zip(self.emitters, state["taps"], strict=True):
+            e.t_last, e.travelled, e.emitted = float(t_last), float(travelled), int(emitted)
 
     # -- time step --------------------------------------------------------
     def dt_limits(self, v_max: float, a_max: float) -> dict[str, float]:
         """The CFL limits (s) for the given max speed and acceleration."""
-        return timestep.limits(self.k.spacing, self.k.sound_speed, self.k.nu, v_max, a_max,
-                               self.scene.solver.cfl)
+        lim = timestep.limits(self.k.spacing, self.k.sound_speed, self.k.nu, v_max, a_max,
+                              self.scene.solver.cfl)
+        if self.bodies is not None:
+            lim["spring"], lim["damper"] = self.spring_dt
+            lim["dt"] = min(lim["dt"], *self.spring_dt)
+        return lim
 
     def dt_estimate(self) -> float:
         """CFL time step (s) from the current velocities and |g| as the acceleration."""
@@ -118,6 +140,15 @@ class Simulation:
         """Mask (n,) of particles that are integrated (not wall, not pinned)."""
         P = self.particles
         return (P["phase"] != PHASE_WALL) & ~P["pinned"]
+
+    def spring_energy(self) -> float:
+        """Elastic energy of all springs, J (0 without bodies)."""
+        if self.bodies is None:
+            return 0.0
+        A, B = self.particles.arrays, self.bodies
+        bodies.update_slots(A["pid"], self.particles.n, B.slot)
+        return float(bodies.spring_energy(A["x"], A["phase"], A["pid"], self.particles.n, B.slot,
+                                          B.spr_start, B.spr_other, B.spr_r0, B.k))
 
     def fluid(self) -> np.ndarray:
         """Mask (n,) of fluid particles."""
@@ -145,6 +176,16 @@ class Simulation:
         head = (f"scene {self.scene.name}: {self.scene.dim}D, "
                 f"{P.count(PHASE_FLUID)} fluid + {P.count(PHASE_WALL)} wall particles, "
                 f"h = {self.k.h:.4g} m, c = {self.k.sound_speed:.4g} m/s")
-        lines = [head, "  steps  stage" + " " * 30 + "particles  why"]
+        lines = [head]
+        for bi, body in enumerate(self.scene.body):
+            mask = P["phase"] == bi + 1
+            pid = P["pid"][mask]
+            per = np.diff(self.bodies.spr_start)[pid]
+            lines.append(f"  body {bi} ({body.shape}): {int(mask.sum())} particles, "
+                         f"{int(P['pinned'][mask].sum())} pinned, springs per particle "
+                         f"{per.mean():.1f} (min {per.min()}, max {per.max()}), "
+                         f"L^dens {body.ldens}, body-body pressure "
+                         f"{'on' if body.body_pressure else 'off'}")
+        lines.append("  steps  stage" + " " * 30 + "particles  why")
         lines += [s.describe() for s in self.stages]
         return "\n".join(lines)

@@ -14,10 +14,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from . import fluid, integrate, timestep, walls
+from . import actuation, bodies, fluid, integrate, taps, timestep, walls
+from .particles import PHASE_FLUID
 
 if TYPE_CHECKING:
     from .simulation import Simulation
+
+
+COLLISION_LOOPS = 20  # cap of the collision loop (step 14)
 
 
 class Divergence(RuntimeError):
@@ -67,23 +71,78 @@ def _neighbours(sim: Simulation) -> None:
     sim.nb_start, sim.nb_index = sim.grid.neighbours(P.arrays["x"], active)
 
 
+def _emit(sim: Simulation) -> None:
+    P = sim.particles
+    rho0 = sim.scene.material.rest_density
+    for e in sim.emitters:
+        for offset in e.layers_due(sim.t):
+            pts = taps.free_sites(e.positions(offset), P.x, 0.5 * sim.k.spacing)
+            if len(pts):
+                P.add(pts, mass=sim.k.fluid_mass, rest_density=rho0, phase=PHASE_FLUID,
+                      v=e.tap.velocity)
+                e.emitted += len(pts)
+
+
+def _slots(sim: Simulation) -> None:
+    """Map stable ids to rows after the reordering (springs address particles by id)."""
+    P, B = sim.particles, sim.bodies
+    if B.slot.size < P._next_pid:
+        B.slot = np.zeros(2 * P._next_pid, dtype=np.int64)
+    bodies.update_slots(P.arrays["pid"], P.n, B.slot)
+
+
 def _density(sim: Simulation) -> None:
     A, k = sim.particles.arrays, sim.k
-    fluid.density(A["x"], A["m"], A["rho0"], A["phase"], sim.particles.n, sim.nb_start,
+    fluid.density(A["x"], A["m"], A["vol"], A["phase"], sim.particles.n, sim.nb_start,
                   sim.nb_index, k.kc, k.density_mode, A["rho"])
+
+
+def _lens_density(sim: Simulation) -> None:
+    A, B = sim.particles.arrays, sim.bodies
+    bodies.lens_density(A["x"], A["m"], A["rho0_base"], A["phase"], A["pid"], sim.particles.n,
+                        B.slot, B.spr_start, B.spr_other, B.spr_r0, sim.scene.dim, B.lower_f,
+                        B.lower_b, B.lower_v, A["ldens"], A["rho0"], A["rho0_bb"], A["vol"])
 
 
 def _pressure(sim: Simulation) -> None:
     A, k = sim.particles.arrays, sim.k
-    fluid.pressure(A["rho"], A["rho0"], A["phase"], sim.particles.n, k.eos, k.stiffness,
-                   k.gamma, k.clamp, A["p"])
+    fluid.pressure(A["rho"], A["rho0"], A["rho0_bb"], A["phase"], sim.particles.n, k.eos,
+                   k.stiffness, k.gamma, k.clamp, A["p"], A["p_bb"])
 
 
 def _forces(sim: Simulation) -> None:
     A, k = sim.particles.arrays, sim.k
     fluid.pressure_viscosity_acceleration(
-        A["x"], A["v"], A["m"], A["rho"], A["p"], A["phase"], sim.particles.n, sim.nb_start,
-        sim.nb_index, k.kc, k.pressure_form, k.mu, sim.scene.walls.viscosity, A["a"])
+        A["x"], A["v"], A["m"], A["rho"], A["p"], A["p_bb"], A["phase"], sim.particles.n,
+        sim.nb_start, sim.nb_index, k.kc, k.pressure_form, k.mu, sim.scene.walls.viscosity,
+        sim.body_pressure, A["a"])
+
+
+def _springs(sim: Simulation) -> None:
+    A, B = sim.particles.arrays, sim.bodies
+    actuation.forces_at(sim.scene.actuation, sim.t, sim.group_force)
+    dt = sim.dt if sim.dt > 0 else sim.dt_estimate()  # upwind dl uses the previous step's dt
+    bodies.spring_forces(A["x"], A["v"], A["m"], A["phase"], A["pid"], sim.particles.n, B.slot,
+                         B.spr_start, B.spr_other, B.spr_r0, B.spr_group, sim.group_force, B.k,
+                         B.d, B.exact_rate, dt, A["a"])
+
+
+def _collisions(sim: Simulation) -> None:
+    """Loop collision passes until none finds a contact, at most COLLISION_LOOPS times."""
+    A, B = sim.particles.arrays, sim.bodies
+    if sim.corr.shape[0] < sim.particles.n:
+        sim.corr = np.zeros((2 * sim.particles.n, 3))
+    loops = contacts = 0
+    while loops < COLLISION_LOOPS:
+        loops += 1
+        contacts = bodies.collision_pass(
+            A["x"], A["v"], A["m"], A["phase"], A["pinned"], A["pid"], sim.particles.n,
+            sim.nb_start, sim.nb_index, B.spr_start, B.spr_other, B.diameter, B.collide, sim.dt,
+            sim.corr)
+        if contacts == 0:
+            break
+    # contacts: those the last pass found (0 when resolved, else the cap was hit)
+    sim.collision_loops, sim.collision_contacts = loops, contacts
 
 
 def _gravity(sim: Simulation) -> None:
@@ -146,26 +205,47 @@ def plan(sim: Simulation) -> list[Stage]:
     """The stages this simulation's scene needs, in the paper's step order."""
     scene = sim.scene
     wall_particles = scene.walls.model == "particles"
-    fw = "F,W" if wall_particles else "F"
-    stages = [
-        Stage("assign to buckets (sort by cell)", (1,), fw, "always", _bucket),
-        Stage("find neighbours (3^d cells)", (2,), fw, "always", _neighbours),
-        Stage(f"density (3), {scene.solver.density} summation", (3,), "F",
+    has_bodies = bool(scene.body)
+    ft = "F,T" if has_bodies else "F"
+    ftw = ft + (",W" if wall_particles else "")
+    stages = []
+    if scene.tap:
+        stages.append(Stage(f"emit fluid from {len(scene.tap)} tap(s)", (0,), "F",
+                            "[[tap]] given", _emit))
+    stages.append(Stage("assign to buckets (sort by cell)", (1,), ftw, "always", _bucket))
+    if has_bodies:
+        stages.append(Stage("map ids to rows (springs)", (1,), "T", "bodies have springs",
+                            _slots))
+    stages += [
+        Stage("find neighbours (5^d cells of h/2)", (2,), ftw, "always", _neighbours),
+        Stage(f"density (3), {scene.solver.density} summation", (3,), ft,
               "wall particles lend mass" if wall_particles else "always", _density),
+    ]
+    if has_bodies:
+        variants = ", ".join(sorted({b.ldens for b in scene.body}))
+        stages.append(Stage(f"L^dens (8)-(10), rho0 <- L^dens rho0 [{variants}]", (4, 5), "T",
+                            "bodies", _lens_density))
+    stages += [
         Stage(f"pressure (4), {scene.material.eos} EOS"
-              + (", p >= 0" if scene.material.clamp_negative else ""), (6,), "F", "always",
+              + (", p >= 0" if scene.material.clamp_negative else ""), (6,), ft, "always",
               _pressure),
-        Stage(f"pressure force (5, {scene.solver.pressure_force}) + viscosity (6)", (7, 8), "F",
+        Stage(f"pressure force (5, {scene.solver.pressure_force}) + viscosity (6)", (7, 8), ft,
               "nu = 0: viscosity term skipped" if scene.material.viscosity == 0 else "always",
               _forces),
     ]
+    if has_bodies:
+        extra = f" + {len(scene.actuation)} actuation(s)" if scene.actuation else ""
+        stages.append(Stage(f"spring-damper force (7){extra}", (9,), "T", "bodies", _springs))
     if any(g != 0 for g in scene.gravity_vector()):
-        stages.append(Stage("gravity", (10,), "F", "gravity != 0", _gravity))
+        stages.append(Stage("gravity", (10,), ft, "gravity != 0", _gravity))
     mode = "fixed dt, checked against CFL" if scene.solver.dt > 0 else "adaptive CFL dt"
-    stages.append(Stage(f"acceleration -> time step ({mode})", (11,), "F", "always",
+    stages.append(Stage(f"acceleration -> time step ({mode})", (11,), ft, "always",
                         _time_step))
-    stages.append(Stage("symplectic Euler v*, x*", (12, 13), "F", "always", _integrate))
+    stages.append(Stage("symplectic Euler v*, x*", (12, 13), ft, "always", _integrate))
+    if any(b.collisions for b in scene.body):
+        stages.append(Stage(f"collision loop (at most {COLLISION_LOOPS} passes)", (14,), "T",
+                            "bodies with collisions", _collisions))
     if scene.walls.model in ("clamp", "free_slip"):
-        stages.append(Stage(f"box walls ({scene.walls.model})", (15,), "F",
+        stages.append(Stage(f"box walls ({scene.walls.model})", (15,), ft,
                             f"walls.model = {scene.walls.model}", _walls))
     return stages

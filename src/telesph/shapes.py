@@ -1,0 +1,102 @@
+"""Particle positions of body shapes (m), and the rim of a sheet or cap.
+
+Every function returns an (k, dim) float64 array. Lattice shapes (box,
+sphere, sheet) sit on a regular lattice of the body spacing; shells and caps
+put each layer on a sphere (3D: Fibonacci points) or circle (2D) of its own
+radius, at about the body spacing.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def box(lo, hi, spacing: float) -> np.ndarray:
+    """Lattice sites lo + (k + 1/2) spacing inside the box [lo, hi]."""
+    from .build import lattice_points
+
+    return lattice_points(lo, hi, spacing)
+
+
+def sphere(center, radius: float, spacing: float) -> np.ndarray:
+    """Lattice sites (cubic, centred on ``center``) within ``radius``."""
+    c = np.asarray(center, float)
+    n = int(math.floor(radius / spacing))
+    ax = np.arange(-n, n + 1) * spacing
+    pts = np.stack([g.ravel() for g in np.meshgrid(*([ax] * len(c)), indexing="ij")], axis=1)
+    return c + pts[np.linalg.norm(pts, axis=1) <= radius + 1e-9 * spacing]
+
+
+def _ring(radius: float, spacing: float, dim: int) -> np.ndarray:
+    """Points about ``spacing`` apart on a circle (2D) or sphere (3D) of ``radius`` at 0."""
+    if dim == 2:
+        n = max(int(round(2 * math.pi * radius / spacing)), 1)
+        a = 2 * math.pi * (np.arange(n) + 0.5) / n
+        return radius * np.stack([np.cos(a), np.sin(a)], axis=1)
+    n = max(int(round(4 * math.pi * radius**2 / spacing**2)), 1)
+    k = np.arange(n) + 0.5
+    z = 1 - 2 * k / n
+    phi = math.pi * (1 + math.sqrt(5)) * k
+    r = np.sqrt(1 - z * z)
+    return radius * np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
+
+
+def shell(center, radius: float, layers: int, spacing: float, dim: int,
+          cap_angle: float = 180.0) -> np.ndarray:
+    """A spherical shell ``layers`` thick inward from ``radius``, optionally a cap.
+
+    A cap keeps the points within ``cap_angle`` degrees of the upward pole
+    (the last axis), so a cap of 90 degrees is a dome open downwards.
+    """
+    c = np.asarray(center, float)
+    out = []
+    for k in range(layers):
+        r = radius - k * spacing
+        if r <= 0:
+            break
+        pts = _ring(r, spacing, dim)
+        if cap_angle < 180.0:
+            cosang = pts[:, -1] / r
+            pts = pts[cosang >= math.cos(math.radians(cap_angle)) - 1e-12]
+        out.append(pts)
+    return c + np.concatenate(out) if out else np.zeros((0, dim))
+
+
+def sheet(center, size, layers: int, spacing: float) -> np.ndarray:
+    """A horizontal sheet: extent ``size[:-1]`` around ``center``, ``layers`` thick downward."""
+    c = np.asarray(center, float)
+    d = len(c)
+    axes = []
+    for ax in range(d - 1):
+        n = max(int(math.floor(size[ax] / spacing + 1e-9)) + 1, 1)
+        axes.append(c[ax] + (np.arange(n) - (n - 1) / 2) * spacing)
+    axes.append(c[-1] - np.arange(layers) * spacing)
+    return np.stack([g.ravel() for g in np.meshgrid(*axes, indexing="ij")], axis=1)
+
+
+def sheet_rim(x: np.ndarray, center, size, spacing: float) -> np.ndarray:
+    """Mask of sheet particles within half a spacing of the sheet's in-plane edge."""
+    c = np.asarray(center, float)
+    rim = np.zeros(len(x), bool)
+    for ax in range(x.shape[1] - 1):
+        half = np.abs(x[:, ax] - c[ax]).max()
+        rim |= np.abs(x[:, ax] - c[ax]) > half - 0.5 * spacing
+    return rim
+
+
+def cap_rim(x: np.ndarray, center, spacing: float) -> np.ndarray:
+    """Mask of cap particles within one spacing (along the surface) of the cap's margin."""
+    rel = x - np.asarray(center, float)
+    r = np.linalg.norm(rel, axis=1)
+    angle = np.arccos(np.clip(rel[:, -1] / np.maximum(r, 1e-300), -1, 1))
+    return r * (angle.max() - angle) < spacing
+
+
+def from_file(path: str, dim: int) -> np.ndarray:
+    """The points of a mesh file (any format meshio reads), first ``dim`` coordinates."""
+    import meshio
+
+    pts = np.asarray(meshio.read(path).points, float)
+    return np.ascontiguousarray(pts[:, :dim])
