@@ -72,6 +72,55 @@ def test_bad_input_gives_one_clear_error(tiny, sets, expect):
         assert part in msg, (part, msg)
 
 
+BODY = """
+[[body]]
+shape = "box"
+spacing = 0.02
+lo = [0.4, 0.1]
+hi = [0.5, 0.2]
+"""
+
+
+@pytest.mark.parametrize("sets,expect", [
+    (["body[0].shape=cube"], ["body[0].shape = 'cube'", "box", "sheet"]),
+    (["body[0].ldens=rest_volume"], ["body[0].ldens", "solver.density = 'volume'"]),
+    (["body[0].pin=rim"], ["body[0].pin", "sheet or cap"]),
+    (["body[0].pin=region"], ["body[0].pin_lo", "pin_hi"]),
+    (["body[0].hi=[0.9, 0.2]"], ["body[0]", "outside the domain"]),
+    (["body[0].spacing=0.5"], ["body[0]", "at least 2"]),
+    (["body[0].specific_gravity=0"], ["body[0].specific_gravity = 0", "> 0"]),
+    (["body[0].h_spr=1.0"], ["body[0].h_spr = 1.0", "> 1"]),
+])
+def test_bad_body_input_gives_one_clear_error(tiny, sets, expect):
+    tiny.write_text(TINY + BODY)
+    msg = error(tiny, *sets)
+    for part in expect:
+        assert part in msg, (part, msg)
+
+
+def test_bad_actuation_and_tap_input(tiny):
+    tiny.write_text(TINY + BODY + "[[actuation]]\nbody = 1\ntimes = [0.0]\nforces = [1.0]\n")
+    assert "actuation[0].body = 1" in error(tiny)
+    tiny.write_text(TINY + BODY + "[[actuation]]\nbody = 0\ntimes = [0.0, 1.0]\n"
+                    "forces = [1.0]\n")
+    assert "actuation[0].forces" in error(tiny)
+    tiny.write_text(TINY + "[[tap]]\nposition = [0.5, 0.5]\nvelocity = [0.0, 0.0]\n"
+                    "radius = 0.05\nend = 1.0\n")
+    assert "tap[0].velocity" in error(tiny)
+
+
+def test_body_displaces_the_fluid_it_is_placed_in(tiny):
+    tiny.write_text(TINY + BODY.replace("[0.4, 0.1]", "[0.05, 0.1]").replace("[0.5, 0.2]",
+                                                                            "[0.15, 0.2]"))
+    sim = Simulation(scenefile.load(str(tiny)))
+    P = sim.particles
+    from scipy.spatial import cKDTree
+
+    gap = cKDTree(P.x[P["phase"] == 1]).query(P.x[P["phase"] == 0])[0].min()
+    assert gap >= 0.5 * (0.04 + 0.02) + 0.25 * 0.04 - 1e-12
+    assert P.count(0) < 50
+
+
 def test_overlapping_blocks_are_refused(tiny):
     text = TINY + "[[fluid]]\nlo = [0.1, 0.0]\nhi = [0.3, 0.2]\nspacing = 0.04\n"
     tiny.write_text(text)

@@ -171,6 +171,11 @@ def _value(path: str, value, tp, md: dict, dim: int):
             raise SceneError(path, value, f"allowed a list of {dim} numbers ({md['unit']})")
         return tuple(_number(f"{path}[{i}]", v, {"unit": md["unit"]})
                      for i, v in enumerate(value))
+    if origin is tuple and typing.get_args(tp)[0] is float:  # a list of numbers, any length
+        if not isinstance(value, list | tuple):
+            raise SceneError(path, value, f"a list of numbers ({md['unit']})")
+        return tuple(_number(f"{path}[{i}]", v, {"unit": md["unit"]})
+                     for i, v in enumerate(value))
     if origin is tuple:  # a list of strings, e.g. output.fields
         if not isinstance(value, list | tuple) or not all(isinstance(v, str) for v in value):
             raise SceneError(path, value, "a list of strings")
