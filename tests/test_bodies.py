@@ -1,4 +1,4 @@
-"""Telescopic bodies: spring network, energy, damper sign, L^dens, momentum, contacts, pins, taps."""
+"""Telescopic bodies: springs, energy, damper sign, L^dens, momentum, contacts, pins, taps."""
 
 import numpy as np
 import pytest
