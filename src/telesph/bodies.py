@@ -107,7 +107,8 @@ def lens_density(x, m, rho0_base, phase, pid, n, slot, spr_start, spr_other, spr
                 rx = x[j, 0] - x[i, 0]
                 ry = x[j, 1] - x[i, 1]
                 rz = x[j, 2] - x[i, 2]
-                s_r += 1.0 / math.sqrt(rx * rx + ry * ry + rz * rz)
+                r = math.sqrt(rx * rx + ry * ry + rz * rz)
+                s_r += 1.0 / max(r, 1e-6 * spr_r0[k])  # coincident ends: a very short spring
                 s_r0 += 1.0 / spr_r0[k]
             L = (s_r / s_r0) ** dim
         ldens[i] = L
@@ -159,6 +160,8 @@ def spring_forces(x, v, m, phase, pid, n, slot, spr_start, spr_other, spr_r0, sp
             ry = x[j, 1] - x[i, 1]
             rz = x[j, 2] - x[i, 2]
             r = math.sqrt(rx * rx + ry * ry + rz * rz)
+            if r == 0.0:
+                continue  # coincident ends: no direction (the collision loop separates them)
             f = kb * (r - spr_r0[k])
             if db != 0.0:
                 f += db * _rate(x, v, i, j, rx, ry, rz, r, dt, ex)

@@ -179,9 +179,16 @@ def add_bodies(scene: Scene, k: Constants, particles: Particles) -> BodySet | No
             if act.body != bi:
                 continue
             chosen = np.ones(len(local), bool)
+            inside = np.ones(len(x), bool)
             if act.region_lo is not None:
-                inside = np.all((x >= act.region_lo) & (x <= act.region_hi), axis=1)
-                chosen = inside[local[:, 0]] & inside[local[:, 1]]
+                inside &= np.all((x >= act.region_lo) & (x <= act.region_hi), axis=1)
+            if act.radial:
+                r = np.linalg.norm(x - np.asarray(body.center), axis=1)
+                inside &= (r >= act.radial[0]) & (r <= act.radial[1])
+            chosen = inside[local[:, 0]] & inside[local[:, 1]]
+            if not chosen.any():
+                raise SceneError(f"actuation[{g}]", MISSING, "selects no spring of body "
+                                 f"{bi}: widen region_lo/region_hi or radial")
             if np.any(group[chosen] >= 0):
                 other = int(group[chosen][group[chosen] >= 0][0])
                 raise SceneError(f"actuation[{g}]", MISSING, f"selects springs already driven "

@@ -190,6 +190,9 @@ class Actuation:
                                               vector=True)
     region_hi: tuple[float, ...] | None = key(None, "m", "upper corner of that box",
                                               vector=True)
+    radial: tuple[float, ...] = key(factory=tuple, unit="m", doc="[r_min, r_max]: only springs "
+                                    "with both ends at a distance from the body's `center` in "
+                                    "that range (e.g. one layer of a shell)")
     schedule: str = key("linear", doc="linear: piecewise-linear through (times, forces), "
                         "constant beyond; pulses: `force` for `duration` every `period` "
                         "from `start` to `end`", choices=("linear", "pulses"))
@@ -248,6 +251,8 @@ class Scene:
     tap: list[Tap] = key(factory=list, doc="fluid emitters, [[tap]] tables")
     gravity: tuple[float, ...] | None = key(None, "m/s^2", "gravity; default -9.81 along the "
                                             "last axis", vector=True)
+    gravity_ramp: float = key(0.0, "s", "gravity grows linearly from 0 over this time (a "
+                              "quasi-static load); 0: full gravity from the start", lo=0.0)
     walls: Walls = key(factory=Walls)
     material: Material = key(factory=Material)
     solver: Solver = key(factory=Solver)

@@ -341,6 +341,9 @@ def _check_actuation_and_taps(scene: Scene) -> None:
         if (a.region_lo is None) != (a.region_hi is None):
             raise SceneError(f"{where}.region_lo", a.region_lo, "give both region_lo and "
                              "region_hi, or neither")
+        if a.radial and (len(a.radial) != 2 or scene.body[a.body].center is None):
+            raise SceneError(f"{where}.radial", list(a.radial), "[r_min, r_max], for a body "
+                             "with a center")
         if a.schedule == "linear":
             if len(a.times) != len(a.forces) or not a.times:
                 raise SceneError(f"{where}.forces", list(a.forces), f"one force per time: "

@@ -147,7 +147,9 @@ def _collisions(sim: Simulation) -> None:
 
 def _gravity(sim: Simulation) -> None:
     A = sim.particles.arrays
-    fluid.add_gravity(A["a"], A["phase"], A["pinned"], sim.particles.n, sim.k.gravity)
+    ramp = sim.scene.gravity_ramp
+    g = sim.k.gravity if ramp <= 0 or sim.t >= ramp else sim.k.gravity * (sim.t / ramp)
+    fluid.add_gravity(A["a"], A["phase"], A["pinned"], sim.particles.n, g)
 
 
 def _time_step(sim: Simulation) -> None:
@@ -237,7 +239,8 @@ def plan(sim: Simulation) -> list[Stage]:
         extra = f" + {len(scene.actuation)} actuation(s)" if scene.actuation else ""
         stages.append(Stage(f"spring-damper force (7){extra}", (9,), "T", "bodies", _springs))
     if any(g != 0 for g in scene.gravity_vector()):
-        stages.append(Stage("gravity", (10,), ft, "gravity != 0", _gravity))
+        ramp = f", ramped over {scene.gravity_ramp:g} s" if scene.gravity_ramp > 0 else ""
+        stages.append(Stage(f"gravity{ramp}", (10,), ft, "gravity != 0", _gravity))
     mode = "fixed dt, checked against CFL" if scene.solver.dt > 0 else "adaptive CFL dt"
     stages.append(Stage(f"acceleration -> time step ({mode})", (11,), ft, "always",
                         _time_step))
