@@ -159,3 +159,22 @@ def test_cli_divergence_exit_code_and_message(tiny, tmp_path):
     assert r.returncode == 3
     assert "diverged at step" in r.stderr and "last_good.npz" in r.stderr
     assert "Traceback" not in r.stderr
+
+
+def test_body_run_records_spring_energy_and_ldens(tiny, tmp_path):
+    from test_scenefile import BODY
+
+    tiny.write_text(TINY + BODY.replace("[0.4, 0.1]", "[0.4, 0.3]").replace("[0.5, 0.2]",
+                                                                           "[0.5, 0.4]")
+                    + "k = 500.0\nd = 1.0\n")
+    out = tmp_path / "body"
+    res = run(tiny, out, "output.frame_interval=0.05", "solver.t_end=0.35")
+    assert res.status == "completed"
+    rows = np.genfromtxt(out / "diagnostics.csv", delimiter=",", names=True)
+    assert rows["spring"][0] == 0.0 and rows["spring"][-1] > 0.0  # it fell and deformed
+    assert np.all(rows["ldens_min"] <= rows["ldens_max"]) and rows["ldens_max"][-1] != 1.0
+    assert np.all(rows["collision_loops"][1:] >= 1)  # row 0 is before the first step
+    mesh = meshio.read(sorted((out / "frames").glob("frame_*.vtu"))[-1])
+    phase = mesh.point_data["phase"]
+    assert set(np.unique(phase)) == {0, 1}
+    assert np.all(mesh.point_data["ldens"][phase == 0] == 1.0)

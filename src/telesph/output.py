@@ -44,11 +44,12 @@ def frame_data(P: Particles, keep: np.ndarray) -> dict:
         "mass": lambda: P["m"][keep].astype(np.float64),
         "phase": lambda: P["phase"][keep].astype(np.int32),
         "id": lambda: P["pid"][keep].astype(np.int64),
+        "ldens": lambda: P["ldens"][keep].astype(np.float64),
     }
 
 
 def write_frame(path: Path, particles: Particles, fields=("velocity", "density", "pressure",
-                "rest_density", "phase", "id"), include_walls: bool = False) -> None:
+                "rest_density", "phase", "id", "ldens"), include_walls: bool = False) -> None:
     """One VTU frame: the particles as vertices, with the named point fields."""
     P = particles
     keep = np.ones(P.n, bool) if include_walls else P["phase"] != PHASE_WALL

@@ -36,7 +36,8 @@ log = logging.getLogger("telesph")
 
 DIAGNOSTICS = ("step", "t", "dt", "kinetic", "potential", "spring", "max_speed",
                "max_density_error", "mean_density_error", "momentum_x", "momentum_y",
-               "momentum_z")
+               "momentum_z", "ldens_min", "ldens_max", "collision_loops", "collision_contacts")
+INTEGER_COLUMNS = {"step", "collision_loops", "collision_contacts"}
 KEEP_CHECKPOINTS = 2
 
 
@@ -62,9 +63,12 @@ def diagnostics_row(sim: Simulation) -> list[float]:
     speed = np.linalg.norm(P.v[sel].astype(float), axis=1)
     mom = np.zeros(3)
     mom[: P.dim] = sim.momentum()
-    return [sim.step_count, sim.t, sim.dt, sim.kinetic_energy(), sim.potential_energy(), 0.0,
-            float(speed.max()) if speed.size else 0.0, float(err.max()) if err.size else 0.0,
-            float(err.mean()) if err.size else 0.0, *mom.tolist()]
+    ldens = P["ldens"][P["phase"] > 0]
+    lmin, lmax = (float(ldens.min()), float(ldens.max())) if ldens.size else (1.0, 1.0)
+    return [sim.step_count, sim.t, sim.dt, sim.kinetic_energy(), sim.potential_energy(),
+            sim.spring_energy(), float(speed.max()) if speed.size else 0.0,
+            float(err.max()) if err.size else 0.0, float(err.mean()) if err.size else 0.0,
+            *mom.tolist(), lmin, lmax, sim.collision_loops, sim.collision_contacts]
 
 
 def _save_npz(path: Path, arrays: dict) -> None:
@@ -173,8 +177,8 @@ class Run:
     def _diagnostics(self) -> None:
         row = diagnostics_row(self.sim)
         with open(self.out / "diagnostics.csv", "a") as f:
-            f.write(",".join(repr(float(v)) if i else str(int(v)) for i, v in enumerate(row))
-                    + "\n")
+            f.write(",".join(str(int(v)) if name in INTEGER_COLUMNS else repr(float(v))
+                             for name, v in zip(DIAGNOSTICS, row, strict=True)) + "\n")
 
     def _checkpoint(self, name: str | None = None) -> Path:
         state = self.sim.get_state()

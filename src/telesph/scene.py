@@ -230,7 +230,7 @@ class Output:
     frame_interval: float = key(0.02, "s", "simulated time between frames; 0: no frames",
                                 lo=0.0)
     fields: tuple[str, ...] = key(factory=lambda: ("velocity", "density", "pressure",
-                                                   "rest_density", "phase", "id"),
+                                                   "rest_density", "phase", "id", "ldens"),
                                   doc="point fields of the frames", choices=FRAME_FIELDS)
     walls_in_frames: bool = key(False, doc="write wall particles into the frames too")
     diagnostics_every: int = key(20, doc="steps between rows of diagnostics.csv", lo=1)
