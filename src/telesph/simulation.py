@@ -66,6 +66,8 @@ class Simulation:
     # -- stepping -------------------------------------------------------
     def step(self) -> float:
         """Advance one time step through every stage of the plan; returns dt (s)."""
+        if parallel.is_serial() != self.scene.solver.serial:  # another Simulation changed it
+            parallel.set_serial(self.scene.solver.serial)
         clock = time.perf_counter
         for stage in self.stages:
             t0 = clock()

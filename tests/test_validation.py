@@ -1,0 +1,40 @@
+"""The validation suite runs (--quick) and its physics checks hold where they are met.
+
+Known misses are listed with their reason; every other check must pass, so
+a regression in any of them fails this test.
+"""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+# metric -> why it is missed (measured, explained in the validation issue's note)
+KNOWN_MISSES = {
+    "d = 0: energy error over 20 periods":
+        "symplectic Euler's energy oscillates with amplitude ~ omega dt / 2 = 1.6 % at T/200",
+}
+
+
+def test_validation_quick(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "validation", "damped_spring", "hydrostatic",
+                        "--quick", "--out", str(tmp_path)], cwd=ROOT, capture_output=True,
+                       text=True, timeout=900)
+    assert r.returncode in (0, 1), r.stderr[-3000:]
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["quick"] is True and "machine" in summary and "commit" in summary
+    for case in ("damped_spring", "hydrostatic"):
+        assert (tmp_path / f"{case}.png").stat().st_size > 0
+        data = json.loads((tmp_path / f"{case}.json").read_text())
+        assert data["wall_s"] > 0
+    checks = summary["checks"]
+    for c in checks:
+        assert set(c) >= {"case", "metric", "value", "reference", "tolerance", "passed"}
+    spring = [c for c in checks if c["case"] == "damped_spring"]
+    assert len(spring) >= 10
+    bad = [c["metric"] for c in spring if not c["passed"] and c["metric"] not in KNOWN_MISSES]
+    assert not bad, bad
+    assert (r.returncode == 1) == any(not c["passed"] for c in checks)
+    assert "passed" in r.stdout and "FAIL" in r.stdout

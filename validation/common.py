@@ -1,0 +1,73 @@
+"""What every validation case shares: checks, provenance, output files."""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+from telesph import provenance  # noqa: E402
+
+
+@dataclass
+class Check:
+    """One metric against its reference and tolerance."""
+
+    case: str
+    metric: str
+    value: float
+    reference: float
+    tolerance: float
+    passed: bool
+    note: str = ""
+    params: dict = field(default_factory=dict)
+
+
+def within(case: str, metric: str, value: float, reference: float, tolerance: float,
+           note: str = "", params: dict | None = None) -> Check:
+    """Check |value - reference| <= tolerance."""
+    ok = bool(abs(value - reference) <= tolerance)
+    return Check(case, metric, float(value), float(reference), float(tolerance), ok, note,
+                 params or {})
+
+
+def at_most(case: str, metric: str, value: float, limit: float, note: str = "",
+            params: dict | None = None) -> Check:
+    """Check value <= limit (reference 0, tolerance = limit)."""
+    return Check(case, metric, float(value), 0.0, float(limit), bool(value <= limit), note,
+                 params or {})
+
+
+def write_json(path: Path, data) -> None:
+    """Write JSON atomically (temporary name, then rename)."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    tmp.write_text(json.dumps(data, indent=2, default=float) + "\n")
+    os.replace(tmp, path)
+
+
+def provenance_block() -> dict:
+    """Commit, machine and versions for results files."""
+    return {"commit": provenance.git_commit(), "machine": provenance.machine_info(),
+            "versions": provenance.versions(), "created_utc": provenance.utc_now()}
+
+
+class Timer:
+    """Wall-clock seconds of a block: ``with Timer() as t: ...; t.seconds``."""
+
+    def __enter__(self):
+        self.start = time.perf_counter()
+        return self
+
+    def __exit__(self, *exc):
+        self.seconds = time.perf_counter() - self.start
+
+
+def as_dict(check: Check) -> dict:
+    return asdict(check)

@@ -1,0 +1,126 @@
+"""Case 1: a water column at rest, pressure against rho0 g (H - z).
+
+A column fills a walled tank (1 m wide, 1 m deep) and settles under
+gravity. H is the measured free-surface height (the median over columns of
+the highest particle, plus half a spacing). Reported for each wall model
+(the paper's clamp, boundary particles), each equation of state (linear,
+Tait) and each pressure-force form (the paper's, which needs about twice
+the pressure, and the consistent one), with the cubic spline at h = 2 l,
+plus the paper's own preset (poly6/spiky at 1.5 l, clamp walls, linear EOS,
+its force form): the relative L2 pressure error below the surface layer
+(one support radius), the density variation, and whether the column
+settled (kinetic energy under 1e-4 m g H).
+
+Target (checked): boundary particles + Tait + consistent force, error at
+most 3 % and settled, in 2D and 3D.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+
+from telesph import Simulation, scenes
+
+from .common import Timer, at_most
+
+NAME = "hydrostatic"
+G = 9.81
+TARGET = ("particles", "tait", "consistent")
+
+
+def surface_height(x: np.ndarray, spacing: float) -> float:
+    """Median over columns (width one spacing) of the highest particle, + spacing/2."""
+    key = np.floor(x[:, :-1] / spacing).astype(np.int64)
+    cols = {}
+    for k, z in zip(map(tuple, key), x[:, -1], strict=True):
+        cols[k] = max(cols.get(k, -np.inf), z)
+    return float(np.median(list(cols.values()))) + 0.5 * spacing
+
+
+def settle(dim: int, walls: str, eos: str, form: str, kernel: str, ratio: float,
+           spacing: float, t_end: float) -> dict:
+    """Run one column to t_end and measure it; returns metrics and the profile."""
+    sc = scenes.hydrostatic(dim=dim, spacing=spacing, walls=walls, kernel=kernel,
+                            support_ratio=ratio, pressure_force=form, t_end=t_end)
+    sc.material.eos = eos
+    sim = Simulation(sc)
+    with Timer() as clock:
+        sim.run(t_end=t_end - 0.25)
+        samples = []
+        while sim.t < t_end:
+            sim.run(steps=10)
+            order = np.argsort(sim.particles["pid"])
+            samples.append(sim.particles["p"][order].astype(float))
+    P = sim.particles
+    order = np.argsort(P["pid"])
+    fluid = (P["phase"] == 0)[order]
+    p = np.mean(samples, axis=0)[fluid]  # time-averaged over the last 0.25 s
+    x = P.x[order][fluid].astype(float)
+    rho = P["rho"][order][fluid].astype(float)
+    H = surface_height(x, spacing)
+    z = x[:, -1]
+    below = z < H - sim.k.h
+    rho0 = sc.material.rest_density
+    ref = rho0 * G * (H - z)
+    err = float(np.sqrt(np.sum((p[below] - ref[below]) ** 2) / np.sum(ref[below] ** 2)))
+    mass = float(P["m"][order][fluid].sum())
+    return {"dim": dim, "walls": walls, "eos": eos, "form": form, "kernel": kernel,
+            "ratio": ratio, "spacing": spacing, "H": H, "l2_error": err,
+            "density_variation": float((rho[below].max() - rho[below].min()) / rho0),
+            "mean_density_error": float(np.mean(np.abs(rho[below] / rho0 - 1))),
+            "ke_over_mgH": sim.kinetic_energy() / (mass * G * H),
+            "particles": int(fluid.sum()), "steps": sim.step_count, "wall_s": clock.seconds,
+            "z": z.tolist(), "p": p.tolist(), "p_ref_slope": rho0 * G}
+
+
+def run(out, quick: bool) -> tuple[list, dict]:
+    """Every combination in 2D (and the target in 3D); checks on the target."""
+    spacing2, spacing3 = (0.1, 0.1) if quick else (0.05, 0.1)
+    t_end = 1.5 if quick else 3.0
+    runs = []
+    combos = itertools.product(("clamp", "particles"), ("linear", "tait"),
+                               ("paper", "consistent"))
+    if quick:
+        combos = [TARGET, ("clamp", "linear", "consistent")]
+    for walls, eos, form in combos:
+        runs.append(settle(2, walls, eos, form, "cubic_spline", 2.0, spacing2, t_end))
+    if not quick:
+        runs.append(settle(2, "clamp", "linear", "paper", "muller", 1.5, spacing2, t_end))
+    runs.append(settle(3, *TARGET, "cubic_spline", 2.0, spacing3, 1.0 if quick else 2.0))
+    checks = []
+    for r in runs:
+        if (r["walls"], r["eos"], r["form"]) == TARGET and r["kernel"] == "cubic_spline":
+            params = {k: r[k] for k in ("dim", "spacing", "particles", "steps", "wall_s")}
+            checks.append(at_most(NAME, f"{r['dim']}D particles+tait+consistent: L2 pressure "
+                                  "error", r["l2_error"], 0.03, params=params))
+            checks.append(at_most(NAME, f"{r['dim']}D particles+tait+consistent: KE / (m g H)",
+                                  r["ke_over_mgH"], 1e-4, params=params))
+    return checks, {"runs": runs, "particles": sum(r["particles"] for r in runs)}
+
+
+def plot(series: dict, path) -> None:
+    """Pressure against depth for every run, with rho0 g (H - z)."""
+    import matplotlib.pyplot as plt
+
+    runs = series["runs"]
+    cols = 4
+    rows = int(np.ceil(len(runs) / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 3.0 * rows), squeeze=False)
+    for ax, r in zip(axes.flat, runs, strict=False):
+        z, p = np.array(r["z"]), np.array(r["p"])
+        depth = r["H"] - z
+        ax.plot(p / 1e3, depth, ".", ms=2, color="C0")
+        d = np.linspace(0, depth.max(), 10)
+        ax.plot(r["p_ref_slope"] * d / 1e3, d, "k-", lw=1)
+        ax.invert_yaxis()
+        ax.set_title(f"{r['dim']}D {r['walls']}, {r['eos']}, {r['form']}\n{r['kernel']} "
+                     f"{r['ratio']:g}l: err {100 * r['l2_error']:.1f} %", fontsize=8)
+        ax.set_xlabel("p (kPa)")
+        ax.set_ylabel("depth H - z (m)")
+    for ax in list(axes.flat)[len(runs):]:
+        ax.axis("off")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
