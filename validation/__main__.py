@@ -9,10 +9,10 @@ from pathlib import Path
 
 import numpy as np
 
-from . import damped_spring, hydrostatic
+from . import dam_break, damped_spring, hydrostatic
 from .common import Timer, provenance_block, write_json
 
-CASES = {"hydrostatic": hydrostatic, "damped_spring": damped_spring}
+CASES = {"hydrostatic": hydrostatic, "damped_spring": damped_spring, "dam_break": dam_break}
 DEFAULT_OUT = Path(__file__).resolve().parent / "output"
 
 
