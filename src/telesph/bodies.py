@@ -223,7 +223,8 @@ def collision_pass(x, v, m, phase, pinned, pid, n, nb_start, nb_index, spr_start
     overlap, split by inverse mass (a pinned particle does not move), and
     the velocity changes by the displacement / dt (a penalty proportional to
     the overlap, inelastic). Jacobi: all corrections from the positions at
-    the start of the pass. Returns the number of contacts found.
+    the start of the pass, written to ``corr`` and applied by
+    :func:`apply_corrections`. Returns the number of contacts found.
     """
     contacts = 0
     for i in prange(n):
@@ -254,12 +255,18 @@ def collision_pass(x, v, m, phase, pinned, pid, n, nb_start, nb_index, spr_start
             corr[i, 1] += s * ry
             corr[i, 2] += s * rz
             contacts += 1
+    return contacts
+
+
+@parallel_kernel
+def apply_corrections(x, v, n, dt, corr):
+    """Second half of a collision pass: x += corr, v += corr / dt (a separate kernel so
+    that numba cannot fuse it into the pass that reads the positions)."""
     for i in prange(n):
         if corr[i, 0] != 0.0 or corr[i, 1] != 0.0 or corr[i, 2] != 0.0:
             for ax in range(3):
                 x[i, ax] += corr[i, ax]
                 v[i, ax] += corr[i, ax] / dt
-    return contacts
 
 
 def spring_dt_limits(body_set: BodySet, m: np.ndarray, phase: np.ndarray, pid: np.ndarray

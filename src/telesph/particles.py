@@ -38,13 +38,24 @@ FIELDS: dict[str, tuple[tuple[int, ...], str]] = {
 }
 
 
+# Gather and copy-back are two kernels, not two prange loops in one: numba may
+# fuse consecutive prange loops over the same range, which is wrong here (the
+# copy-back of row i must wait for every gather that reads row i).
 @parallel_kernel
-def _gather_rows(arr, order, n, scratch):
-    """arr[:n] <- arr[order[:n]] through ``scratch`` (same shape), rows in parallel."""
+def _gather_rows(arrays, order, n, scratch):
+    """scratch[k][:n] <- arrays[k][order[:n]] for each array of a tuple of same-typed ones."""
     for i in prange(n):
-        scratch[i] = arr[order[i]]
+        j = order[i]
+        for k in range(len(arrays)):
+            scratch[k][i] = arrays[k][j]
+
+
+@parallel_kernel
+def _copy_rows(scratch, n, arrays):
+    """arrays[k][:n] <- scratch[k][:n]."""
     for i in prange(n):
-        arr[i] = scratch[i]
+        for k in range(len(arrays)):
+            arrays[k][i] = scratch[k][i]
 
 
 class Particles:
@@ -127,11 +138,17 @@ class Particles:
     def permute(self, order: np.ndarray) -> None:
         """Reorder the live particles so that new row i is old row ``order[i]``."""
         n = self.n
+        groups: dict[tuple, list[str]] = {}
         for name, arr in self.arrays.items():
+            groups.setdefault((arr.dtype.str, arr.ndim), []).append(name)
             scratch = self._scratch.get(name)
             if scratch is None or scratch.shape[0] < n:
-                scratch = self._scratch[name] = np.empty_like(arr)
-            _gather_rows(arr, order, n, scratch)
+                self._scratch[name] = np.empty_like(arr)
+        for names in groups.values():
+            arrays = tuple(self.arrays[k] for k in names)
+            scratch = tuple(self._scratch[k] for k in names)
+            _gather_rows(arrays, order, n, scratch)
+            _copy_rows(scratch, n, arrays)
 
     def keep(self, rows: np.ndarray) -> None:
         """Keep only the live particles at ``rows`` (in that order); the rest are removed."""

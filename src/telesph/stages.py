@@ -141,6 +141,7 @@ def _collisions(sim: Simulation) -> None:
             sim.corr)
         if contacts == 0:
             break
+        bodies.apply_corrections(A["x"], A["v"], sim.particles.n, sim.dt, sim.corr)
     # contacts: those the last pass found (0 when resolved, else the cap was hit)
     sim.collision_loops, sim.collision_contacts = loops, contacts
 
