@@ -150,3 +150,21 @@ def test_particle_store_grows_and_keeps_data():
     assert list(P["pid"]) == list(range(13))
     with pytest.raises(ValueError, match="shape"):
         P.add(np.ones((2, 2)), mass=1.0, rest_density=1.0, phase=0)
+
+
+@pytest.mark.parametrize("serial", [False, True])
+def test_permutation_moves_every_field_consistently(serial):
+    telesph.set_serial(serial)
+    try:
+        rng = np.random.default_rng(7)
+        P = Particles(3)
+        P.add(rng.random((5000, 3)), mass=1.0, rest_density=1000.0, phase=0,
+              v=rng.random((5000, 3)))
+        P["m"][:] = rng.random(5000)
+        before = P.state()
+        order = rng.permutation(5000)
+        P.permute(order)
+        for name, arr in before.items():
+            assert np.array_equal(P.arrays[name][:5000], arr[order]), name
+    finally:
+        telesph.set_serial(False)
