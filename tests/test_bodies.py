@@ -236,3 +236,29 @@ def test_tap_emits_the_count_its_rate_and_window_imply(dim):
     layers = 1 + int(np.floor((0.6 - 0.1) * 1.0 / 0.1 + 1e-9))  # one at the start, then |v|/l
     assert sim.emitters[0].emitted == layers * per_layer == sim.particles.count(0)
     assert np.allclose(sim.particles["m"], sim.k.fluid_mass)
+
+
+def test_shapes_and_points_from_a_mesh_file(tmp_path):
+    import meshio
+
+    from telesph import shapes
+
+    ball = shapes.sphere((0.0, 0.0, 0.0), 0.2, LB)
+    assert np.all(np.linalg.norm(ball, axis=1) <= 0.2 + 1e-12)
+    assert len(ball) == 257  # lattice points of spacing 0.05 within radius 4 spacings
+    shell = shapes.shell((0.0, 0.0), 0.5, 2, LB, 2)
+    radii = np.unique(np.round(np.linalg.norm(shell, axis=1), 9))
+    assert np.allclose(radii, [0.45, 0.5])
+    cap = shapes.shell((0.0, 0.0, 0.0), 0.5, 1, LB, 3, cap_angle=60.0)
+    assert np.all(cap[:, 2] / 0.5 >= np.cos(np.radians(60.0)) - 1e-12)
+    ring = shapes.shell((0.0, 0.0, 0.0), 0.5, 1, LB, 3)
+    gaps = np.sort(np.linalg.norm(ring[:, None] - ring[None], axis=2), axis=1)[:, 1]
+    assert 0.6 * LB < np.median(gaps) < 1.2 * LB  # about one body spacing apart
+    pts = shapes.box((0.0, 0.0, 0.0), (0.2, 0.1, 0.1), LB)
+    path = tmp_path / "cloud.vtu"
+    meshio.write(path, meshio.Mesh(pts, [("vertex", np.arange(len(pts))[:, None])]))
+    body = Body(shape="points", spacing=LB, file=str(path), k=100.0, d=0.0)
+    sim = Simulation(body_scene(3, [body]))
+    got = sim.particles.x[np.argsort(sim.particles["pid"])]
+    assert np.allclose(got, pts)
+    assert sim.bodies.springs > 0
