@@ -58,6 +58,11 @@ def _copy_rows(scratch, n, arrays):
             arrays[k][i] = scratch[k][i]
 
 
+# Recomputed by every step before they are read (steps 3, 6, 7-11): the per-step
+# reordering (step 1) need not carry them.
+TRANSIENT = frozenset({"a", "rho", "p", "p_bb"})
+
+
 class Particles:
     """All particles of a scene, fluid, wall and body alike.
 
@@ -135,11 +140,16 @@ class Particles:
         self.n += k
         return s
 
-    def permute(self, order: np.ndarray) -> None:
-        """Reorder the live particles so that new row i is old row ``order[i]``."""
+    def permute(self, order: np.ndarray, skip: frozenset = frozenset()) -> None:
+        """Reorder the live particles so that new row i is old row ``order[i]``.
+
+        Fields named in ``skip`` are left as they are (garbage afterwards).
+        """
         n = self.n
         groups: dict[tuple, list[str]] = {}
         for name, arr in self.arrays.items():
+            if name in skip:
+                continue
             groups.setdefault((arr.dtype.str, arr.ndim), []).append(name)
             scratch = self._scratch.get(name)
             if scratch is None or scratch.shape[0] < n:

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from . import actuation, bodies, fluid, integrate, taps, timestep, walls
-from .particles import PHASE_FLUID
+from .particles import PHASE_FLUID, TRANSIENT
 
 if TYPE_CHECKING:
     from .simulation import Simulation
@@ -60,7 +60,7 @@ def _bucket(sim: Simulation) -> None:
     P, grid = sim.particles, sim.grid
     order = grid.assign(P.arrays["x"], P.n)
     if sim.step_count % sim.scene.solver.sort_every == 0:
-        P.permute(order)
+        P.permute(order, skip=TRANSIENT)
         grid.mark_sorted()
 
 
