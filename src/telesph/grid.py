@@ -1,9 +1,10 @@
 """Bucket (uniform grid) neighbour search (paper 3.1.3, steps 1 and 2).
 
-Step 1 assigns every particle to a cubic cell of side >= h and counting-sorts
-the particles by cell; step 2 lists, for each particle, every other particle
-closer than h (r <= h) from its own and the 3^d adjacent cells, as a CSR list
-(``start`` of length n + 1, ``index`` int32).
+Step 1 assigns every particle to a cubic cell of side >= h / reach and
+counting-sorts the particles by cell; step 2 lists, for each particle, every
+other particle closer than h (r <= h) from the (2 reach + 1)^d cells around
+its own (the paper's own-and-adjacent buckets for reach 1; the solver uses
+reach 2), as a CSR list (``start`` of length n + 1, ``index`` int32).
 
 Particles outside the grid box are clamped into its border cells. Clamping is
 1-Lipschitz per axis, so two particles within h of each other still land in

@@ -7,7 +7,8 @@ kinematic viscosity (m^2/s) and the current maximum speed and acceleration:
 - viscosity:    dt <= 0.125 l^2 / nu               (Monaghan 1992)
 - acceleration: dt <= 0.25 sqrt(l / a_max)         (Monaghan 1992)
 
-The bodies issue adds the springs and dampers.
+Bodies add the springs, 0.5 sqrt(m / sum_q k), and dampers, 0.5 m / sum_q d
+(:func:`telesph.bodies.spring_dt_limits`, combined in ``Simulation.dt_limits``).
 """
 
 from __future__ import annotations
