@@ -5,6 +5,30 @@ import pytest
 
 from telesph import Domain, FluidBlock, Material, Scene, Solver, Walls
 
+# A tiny 2D scene file: a 0.2 x 0.4 m column (50 particles) in a 0.8 x 0.6 m box.
+TINY = """
+name = "tiny"
+dim = 2
+[domain]
+lo = [0.0, 0.0]
+hi = [0.8, 0.6]
+[[fluid]]
+lo = [0.0, 0.0]
+hi = [0.2, 0.4]
+spacing = 0.04
+[solver]
+t_end = 0.05
+"""
+
+# A small box body to append to TINY.
+BODY = """
+[[body]]
+shape = "box"
+spacing = 0.02
+lo = [0.4, 0.1]
+hi = [0.5, 0.2]
+"""
+
 
 def blob_scene(dim=2, kernel="muller", ratio=1.5, form="consistent", n=8, nu=0.1,
                walls="none", gravity=None, **solver):

@@ -11,7 +11,7 @@ from pathlib import Path
 import meshio
 import numpy as np
 import pytest
-from test_scenefile import TINY
+from conftest import TINY
 
 from telesph import scenefile
 from telesph.runner import DIAGNOSTICS, Run
@@ -162,7 +162,7 @@ def test_cli_divergence_exit_code_and_message(tiny, tmp_path):
 
 
 def test_body_run_records_spring_energy_and_ldens(tiny, tmp_path):
-    from test_scenefile import BODY
+    from conftest import BODY
 
     tiny.write_text(TINY + BODY.replace("[0.4, 0.1]", "[0.4, 0.3]").replace("[0.5, 0.2]",
                                                                            "[0.5, 0.4]")

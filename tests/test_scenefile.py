@@ -5,23 +5,10 @@ import subprocess
 import sys
 
 import pytest
+from conftest import BODY, TINY
 
 from telesph import Simulation, scenefile, scenes
 from telesph.scene import SceneError
-
-TINY = """
-name = "tiny"
-dim = 2
-[domain]
-lo = [0.0, 0.0]
-hi = [0.8, 0.6]
-[[fluid]]
-lo = [0.0, 0.0]
-hi = [0.2, 0.4]
-spacing = 0.04
-[solver]
-t_end = 0.05
-"""
 
 
 @pytest.fixture
@@ -72,13 +59,7 @@ def test_bad_input_gives_one_clear_error(tiny, sets, expect):
         assert part in msg, (part, msg)
 
 
-BODY = """
-[[body]]
-shape = "box"
-spacing = 0.02
-lo = [0.4, 0.1]
-hi = [0.5, 0.2]
-"""
+
 
 
 @pytest.mark.parametrize("sets,expect", [

@@ -75,6 +75,15 @@ def csr_from_pairs(pairs_pid: np.ndarray, r0: np.ndarray, group: np.ndarray, npi
     return start, b.astype(np.int64), rr.astype(np.float64), gg.astype(np.int64)
 
 
+@njit(inline="always", cache=True)
+def _spring_vector(x, i, j):
+    """The vector from particle i to j (m) and its length."""
+    rx = x[j, 0] - x[i, 0]
+    ry = x[j, 1] - x[i, 1]
+    rz = x[j, 2] - x[i, 2]
+    return rx, ry, rz, math.sqrt(rx * rx + ry * ry + rz * rz)
+
+
 @parallel_kernel
 def update_slots(pid, n, slot):
     """slot[pid[i]] = i for the live particles (after every reordering)."""
@@ -103,11 +112,7 @@ def lens_density(x, m, rho0_base, phase, pid, n, slot, spr_start, spr_other, spr
             s_r = 0.0
             s_r0 = 0.0
             for k in range(spr_start[q], spr_start[q + 1]):
-                j = slot[spr_other[k]]
-                rx = x[j, 0] - x[i, 0]
-                ry = x[j, 1] - x[i, 1]
-                rz = x[j, 2] - x[i, 2]
-                r = math.sqrt(rx * rx + ry * ry + rz * rz)
+                r = _spring_vector(x, i, slot[spr_other[k]])[3]
                 s_r += 1.0 / max(r, 1e-6 * spr_r0[k])  # coincident ends: a very short spring
                 s_r0 += 1.0 / spr_r0[k]
             L = (s_r / s_r0) ** dim
@@ -156,10 +161,7 @@ def spring_forces(x, v, m, phase, pid, n, slot, spr_start, spr_other, spr_r0, sp
         fz = 0.0
         for k in range(spr_start[q], spr_start[q + 1]):
             j = slot[spr_other[k]]
-            rx = x[j, 0] - x[i, 0]
-            ry = x[j, 1] - x[i, 1]
-            rz = x[j, 2] - x[i, 2]
-            r = math.sqrt(rx * rx + ry * ry + rz * rz)
+            rx, ry, rz, r = _spring_vector(x, i, j)
             if r == 0.0:
                 continue  # coincident ends: no direction (the collision loop separates them)
             f = kb * (r - spr_r0[k])
@@ -188,11 +190,7 @@ def spring_energy(x, phase, pid, n, slot, spr_start, spr_other, spr_r0, k_b):
         if b <= 0 or q >= nrow:
             continue
         for k in range(spr_start[q], spr_start[q + 1]):
-            j = slot[spr_other[k]]
-            rx = x[j, 0] - x[i, 0]
-            ry = x[j, 1] - x[i, 1]
-            rz = x[j, 2] - x[i, 2]
-            dl = math.sqrt(rx * rx + ry * ry + rz * rz) - spr_r0[k]
+            dl = _spring_vector(x, i, slot[spr_other[k]])[3] - spr_r0[k]
             e += 0.25 * k_b[b] * dl * dl  # half of k dl^2 / 2: seen from both ends
     return e
 
