@@ -71,10 +71,6 @@ class ParallelKernel:
             return self.serial(*args)
         return self.threaded(*args)
 
-    def signatures(self) -> list:
-        """Compiled signatures of the variant in use (to check for accidental variants)."""
-        return list((self.serial if _state["serial"] else self.threaded).signatures)
-
 
 def parallel_kernel(fn: Callable) -> ParallelKernel:
     """Decorator: compile ``fn`` as a cached numba kernel with a serial twin."""

@@ -1,7 +1,8 @@
 """Built-in scenes as parametrised Python builders.
 
-The shipped scene files (``scenes_data/*.toml``) are these builders at their
-default resolution; a test keeps the two identical.
+The shipped ``dam_break_*`` and ``hydrostatic_*`` files in ``scenes_data/``
+are these builders at their shipped resolution; a test keeps the two
+identical. The paper scenes exist only as files.
 """
 
 from __future__ import annotations

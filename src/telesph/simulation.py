@@ -50,6 +50,7 @@ class Simulation:
         self.body_pressure = (self.bodies.body_pressure if self.bodies is not None
                               else np.zeros(nb + 1, dtype=np.int8))
         self.corr = np.zeros((0, 3))  # collision corrections, grown as needed
+        self.active = np.zeros(0, dtype=np.bool_)  # particles that get a neighbour list
         self.stages: list[Stage] = plan(self)
         self.stage_seconds = {s.name: 0.0 for s in self.stages}  # wall time per stage
         self.t = 0.0

@@ -66,8 +66,10 @@ def _bucket(sim: Simulation) -> None:
 
 def _neighbours(sim: Simulation) -> None:
     P = sim.particles
+    if sim.active.size < P.n:
+        sim.active = np.zeros(P.capacity, dtype=np.bool_)
     # wall particles are sources only: they need no list of their own
-    active = P.arrays["phase"][: P.n] >= 0
+    active = np.greater_equal(P.arrays["phase"][: P.n], 0, out=sim.active[: P.n])
     sim.nb_start, sim.nb_index = sim.grid.neighbours(P.arrays["x"], active)
 
 
