@@ -24,7 +24,7 @@ def scalar(kind, kc):
 
 
 @pytest.mark.parametrize("dim", [2, 3])
-@pytest.mark.parametrize("family", ["muller", "cubic_spline"])
+@pytest.mark.parametrize("family", ["muller", "cubic_spline", "wendland"])
 def test_density_kernel_integrates_to_one(family, dim):
     kc = kernel_constants(family, dim, H)
     assert radial_integral(scalar("density", kc), dim) == pytest.approx(1.0, abs=1e-6)
@@ -42,8 +42,9 @@ def test_spiky_gradient_is_derivative_of_normalised_spiky(dim):
 
 
 @pytest.mark.parametrize("dim", [2, 3])
-def test_spline_gradient_is_derivative_of_spline(dim):
-    kc = kernel_constants("cubic_spline", dim, H)
+@pytest.mark.parametrize("family", ["cubic_spline", "wendland"])
+def test_gradient_is_derivative_of_density_kernel(family, dim):
+    kc = kernel_constants(family, dim, H)
     r = np.linspace(0.005, 0.995 * H, 200)
     eps = 1e-6
     numeric = (evaluate("density", r + eps, kc) - evaluate("density", r - eps, kc)) / (2 * eps)
@@ -52,14 +53,14 @@ def test_spline_gradient_is_derivative_of_spline(dim):
 
 
 @pytest.mark.parametrize("dim", [2, 3])
-@pytest.mark.parametrize("family", ["muller", "cubic_spline"])
+@pytest.mark.parametrize("family", ["muller", "cubic_spline", "wendland"])
 def test_laplacian_kernel_reproduces_laplacian_of_r_squared(family, dim):
     kc = kernel_constants(family, dim, H)
     lap = scalar("laplacian", kc)
     assert radial_integral(lambda r: r * r * lap(r), dim) == pytest.approx(2.0 * dim, rel=1e-6)
 
 
-@pytest.mark.parametrize("family", ["muller", "cubic_spline"])
+@pytest.mark.parametrize("family", ["muller", "cubic_spline", "wendland"])
 def test_kernels_vanish_at_and_beyond_support(family):
     for dim in (2, 3):
         kc = kernel_constants(family, dim, H)

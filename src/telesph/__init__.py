@@ -1,5 +1,6 @@
 """telesph: SPH fluids coupled with telescopic mass-spring bodies (Hirato & Kawaguchi 2009)."""
 
+from . import numba_cache  # noqa: F401  (first: sets numba's cache folder before any kernel)
 from .parallel import get_threads, set_serial, set_threads
 from .particles import PHASE_FLUID, PHASE_WALL, Particles
 from .scene import Domain, FluidBlock, Material, Scene, SceneError, Solver, Walls

@@ -7,6 +7,9 @@ Two families, selected per scene:
 - ``cubic_spline`` (Monaghan's M4 spline with smoothing length h/2): the
   spline for density, its gradient for pressure, and Brookshaw's Laplacian
   L = -2 W'(r) / r for viscosity.
+- ``wendland`` (Wendland's C2 function, q = r / h): W = c (1 - q)^4 (1 + 4 q)
+  for density, its gradient and Brookshaw's Laplacian. It has no pairing
+  instability (Dehnen & Aly 2012) and gives a smoother pressure field.
 
 ``h`` is always the support radius (the paper's r_e): every kernel is zero for
 r >= h. A kernel is described by a float64 array ``kc`` of length 5,
@@ -24,7 +27,8 @@ import numpy as np
 
 MULLER = 0
 CUBIC_SPLINE = 1
-FAMILIES = {"muller": MULLER, "cubic_spline": CUBIC_SPLINE}
+WENDLAND = 2
+FAMILIES = {"muller": MULLER, "cubic_spline": CUBIC_SPLINE, "wendland": WENDLAND}
 
 
 def kernel_constants(family: str, dim: int, h: float) -> np.ndarray:
@@ -45,6 +49,9 @@ def kernel_constants(family: str, dim: int, h: float) -> np.ndarray:
             cg, cl = -45.0 / (math.pi * h**6), 45.0 / (math.pi * h**6)
         else:
             cw, cg, cl = 4.0 / (math.pi * h**8), -30.0 / (math.pi * h**5), 40.0 / (math.pi * h**5)
+    elif FAMILIES[family] == WENDLAND:
+        cw = 21.0 / (2.0 * math.pi * h**3) if dim == 3 else 7.0 / (math.pi * h**2)
+        cg, cl = -20.0 * cw / h, 40.0 * cw / (h * h)
     else:
         s = 0.5 * h
         sigma = 1.0 / math.pi if dim == 3 else 10.0 / (7.0 * math.pi)
@@ -61,6 +68,10 @@ def w_density(r, kc):
     if kc[0] == 0.0:
         d = h * h - r * r
         return kc[2] * d * d * d
+    if kc[0] == 2.0:
+        q = r / h
+        t = 1.0 - q
+        return kc[2] * t * t * t * t * (1.0 + 4.0 * q)
     q = 2.0 * r / h
     if q < 1.0:
         return kc[2] * (1.0 - 1.5 * q * q + 0.75 * q * q * q)
@@ -77,6 +88,10 @@ def dw_pressure(r, kc):
     if kc[0] == 0.0:
         d = h - r
         return kc[3] * d * d
+    if kc[0] == 2.0:
+        q = r / h
+        t = 1.0 - q
+        return kc[3] * q * t * t * t
     q = 2.0 * r / h
     if q < 1.0:
         return kc[3] * (-3.0 * q + 2.25 * q * q)
@@ -92,6 +107,9 @@ def lap_viscosity(r, kc):
         return 0.0
     if kc[0] == 0.0:
         return kc[4] * (h - r)
+    if kc[0] == 2.0:
+        t = 1.0 - r / h
+        return kc[4] * t * t * t
     q = 2.0 * r / h
     if q < 1.0:
         return kc[4] * (-3.0 + 2.25 * q)

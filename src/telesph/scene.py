@@ -107,7 +107,7 @@ class Solver:
     """Discretisation and time stepping."""
 
     kernel: str = key("muller", doc="muller: poly6 / spiky / viscosity Laplacian (the paper's); "
-                      "cubic_spline", choices=tuple(FAMILIES))
+                      "cubic_spline; wendland (C2)", choices=tuple(FAMILIES))
     support_ratio: float = key(1.5, doc="support radius h / fluid spacing l (the paper: 1.5)",
                                lo=1.0, hi=4.0)
     pressure_force: str = key("consistent", doc="consistent: Monaghan's symmetric form; paper: "
