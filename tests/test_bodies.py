@@ -262,3 +262,24 @@ def test_shapes_and_points_from_a_mesh_file(tmp_path):
     got = sim.particles.x[np.argsort(sim.particles["pid"])]
     assert np.allclose(got, pts)
     assert sim.bodies.springs > 0
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_strain_actuation_contracts_a_free_body_uniformly(dim):
+    """unit = "strain": springs carry k r0 eps, so the body settles at (1 - eps) of its size."""
+    from telesph.scene import Actuation
+
+    eps = 0.2
+    n = 5 if dim == 2 else 4
+    act = Actuation(body=0, times=(0.0,), forces=(eps,), unit="strain")
+    sc = body_scene(dim, [square(dim, n, d=5.0)], dt=2e-4)
+    sc.actuation = [act]
+    sim = Simulation(sc)
+    x0 = sim.particles.x[np.argsort(sim.particles["pid"])]
+    sim.run(steps=8000)  # 1.6 s: the lightly damped body rings down
+    x = sim.particles.x[np.argsort(sim.particles["pid"])]
+    r0 = x0 - x0.mean(axis=0)
+    r = x - x.mean(axis=0)
+    far = np.linalg.norm(r0, axis=1) > LB
+    scale = np.linalg.norm(r[far], axis=1) / np.linalg.norm(r0[far], axis=1)
+    assert np.allclose(scale, 1.0 - eps, atol=2e-3), (scale.min(), scale.max())

@@ -12,20 +12,17 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 
 # metric -> why it is missed (measured, explained in the validation issue's note)
-KNOWN_MISSES = {
-    "d = 0: energy error over 20 periods":
-        "symplectic Euler's energy oscillates with amplitude ~ omega dt / 2 = 1.6 % at T/200",
-}
+KNOWN_MISSES: dict[str, str] = {}
 
 
 def test_validation_quick(tmp_path):
     r = subprocess.run([sys.executable, "-m", "validation", "damped_spring", "hydrostatic",
-                        "--quick", "--out", str(tmp_path)], cwd=ROOT, capture_output=True,
-                       text=True, timeout=900)
+                        "archimedes", "penetration", "--quick", "--out", str(tmp_path)], cwd=ROOT,
+                       capture_output=True, text=True, timeout=900)
     assert r.returncode in (0, 1), r.stderr[-3000:]
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["quick"] is True and "machine" in summary and "commit" in summary
-    for case in ("damped_spring", "hydrostatic"):
+    for case in ("damped_spring", "hydrostatic", "archimedes", "penetration"):
         assert (tmp_path / f"{case}.png").stat().st_size > 0
         data = json.loads((tmp_path / f"{case}.json").read_text())
         assert data["wall_s"] > 0
@@ -38,3 +35,15 @@ def test_validation_quick(tmp_path):
     assert not bad, bad
     assert (r.returncode == 1) == any(not c["passed"] for c in checks)
     assert "passed" in r.stdout and "FAIL" in r.stdout
+
+    # Archimedes (c), coarse: the conventional squeezed box never sinks, the
+    # rest-volume L^dens box floats at s = 0.95 and sinks at s = 0.75
+    squeeze = json.loads((tmp_path / "archimedes.json").read_text())["series"]["squeeze"]
+    vel = {(q["ldens"], q["s"]): q["velocity"] for q in squeeze}
+    assert all(v > 0 for (ldens, _), v in vel.items() if ldens == "off")
+    assert vel[("rest_volume", 0.95)] > 0 > vel[("rest_volume", 0.75)]
+    fixed = json.loads((tmp_path / "archimedes.json").read_text())["series"]["fixed"][0]
+    assert abs(fixed["ratio"] - 1.0) < 0.1  # buoyancy of a pinned box, coarse
+    # penetration, coarse: with L^dens (body-fluid pairs) no fluid gets through
+    pen = [c for c in checks if c["case"] == "penetration"]
+    assert pen and all(c["passed"] for c in pen), pen

@@ -137,13 +137,15 @@ def _rate(x, v, i, j, rx, ry, rz, r, dt, exact):
 
 @parallel_kernel
 def spring_forces(x, v, m, phase, pid, n, slot, spr_start, spr_other, spr_r0, spr_group,
-                  group_force, k_b, d_b, exact_rate, dt, a):
+                  group_force, group_strain, k_b, d_b, exact_rate, dt, a):
     """Step 9: add the spring-damper force (7) and actuation to a (m/s^2).
 
     Physical form: with r_hat pointing from i to q, the force on i is
     [k (|r| - r0) + d dl/dt + A] r_hat: a stretched or lengthening spring pulls
     i toward q (the damper only removes energy), and an actuation force A > 0
-    contracts. dt is the step's dt (s), used by the upwind dl estimate.
+    contracts: A = group_force[g] (N), or k r0 group_force[g] when
+    ``group_strain[g]`` is set (a strain: a free body contracts uniformly by
+    that fraction). dt is the step's dt (s), used by the upwind dl estimate.
     """
     nrow = spr_start.size - 1
     for i in prange(n):
@@ -169,7 +171,7 @@ def spring_forces(x, v, m, phase, pid, n, slot, spr_start, spr_other, spr_r0, sp
                 f += db * _rate(x, v, i, j, rx, ry, rz, r, dt, ex)
             g = spr_group[k]
             if g >= 0:
-                f += group_force[g]
+                f += group_force[g] * (kb * spr_r0[k] if group_strain[g] else 1.0)
             fx += f * rx / r
             fy += f * ry / r
             fz += f * rz / r

@@ -200,6 +200,10 @@ class Actuation:
                                    "(increasing)")
     forces: tuple[float, ...] = key(factory=tuple, unit="N", doc="linear: force at each knot "
                                     "(+: toward the other end, contract; -: expand)")
+    unit: str = key("force", doc="force: `forces` / `force` in N on every spring; strain: "
+                    "dimensionless, each spring carries k r0 times it, so a free body "
+                    "contracts uniformly by that fraction (0.2: to 0.8 of its size)",
+                    choices=("force", "strain"))
     force: float = key(0.0, "N", "pulses: force of a pulse")
     start: float = key(0.0, "s", "pulses: first pulse", lo=0.0)
     period: float = key(1.0, "s", "pulses: time between pulse starts", lo=0.0, lo_open=True)

@@ -32,7 +32,8 @@ class Simulation:
         self.scene = scene
         self.particles, self.k, self.bodies = build(scene)
         self.emitters = [Emitter(tap, self.k.spacing) for tap in scene.tap]
-        self.group_force = np.zeros(len(scene.actuation))  # N, actuation forces at t
+        self.group_force = np.zeros(len(scene.actuation))  # N (or strain), actuation at t
+        self.group_strain = np.array([a.unit == "strain" for a in scene.actuation], np.int8)
         self.collision_loops = 0  # collision passes in the last step
         self.collision_contacts = 0  # contacts left after the last pass of the last step
         if self.bodies is not None:

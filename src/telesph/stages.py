@@ -125,8 +125,8 @@ def _springs(sim: Simulation) -> None:
     actuation.forces_at(sim.scene.actuation, sim.t, sim.group_force)
     dt = sim.dt if sim.dt > 0 else sim.dt_estimate()  # upwind dl uses the previous step's dt
     bodies.spring_forces(A["x"], A["v"], A["m"], A["phase"], A["pid"], sim.particles.n, B.slot,
-                         B.spr_start, B.spr_other, B.spr_r0, B.spr_group, sim.group_force, B.k,
-                         B.d, B.exact_rate, dt, A["a"])
+                         B.spr_start, B.spr_other, B.spr_r0, B.spr_group, sim.group_force,
+                         sim.group_strain, B.k, B.d, B.exact_rate, dt, A["a"])
 
 
 def _collisions(sim: Simulation) -> None:
