@@ -9,10 +9,11 @@ from pathlib import Path
 
 import numpy as np
 
-from . import dam_break, damped_spring, hydrostatic
+from . import archimedes, dam_break, damped_spring, hydrostatic, penetration
 from .common import Timer, provenance_block, write_json
 
-CASES = {"hydrostatic": hydrostatic, "damped_spring": damped_spring, "dam_break": dam_break}
+CASES = {"hydrostatic": hydrostatic, "archimedes": archimedes, "penetration": penetration,
+         "damped_spring": damped_spring, "dam_break": dam_break}
 DEFAULT_OUT = Path(__file__).resolve().parent / "output"
 
 
