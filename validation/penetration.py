@@ -1,0 +1,409 @@
+"""Case 3: fluid leaking through a stretched membrane, with and without L^dens.
+
+The paper's Fig. 2 scene (``membrane_2d``: 2D, fluid spacing l = 1 m, 600
+fluid particles poured on a pinned-rim sheet, gravity ramped to 6 m/s^2
+over 20 s, run to 40 s) with three treatments of the stretch-lowered
+threshold (METHOD.md section 7 item 6):
+
+- ``off``: the conventional model (no L^dens, no body-body SPH pressure,
+  as the scene ships);
+- ``literal``: L^dens lowers the threshold in every SPH pair, body-body
+  pairs included, so body-body pressure is switched on
+  (``body_pressure = true``). With body-body pressure off the literal
+  variant is bitwise the body-fluid one (measured: identical positions at
+  t = 8 s), so it would not be a separate variant;
+- ``body_fluid``: L^dens in body-fluid pairs only, no body-body pressure
+  (the scene's default).
+
+Settings (layers, body spacing l_b in m, spring coefficient k in N/m;
+d = 3000 N s/m, h_spr = 2.1 l_b throughout): a stretch sweep at the paper's
+3 layers and l_b = 0.5 (diameter ratio l_b / l = 0.5, design stretch
+l / l_b = 2) with k = 1e6, 5e5, 3e5, 2e5 (the shipped scene) and 1e5;
+1 layer at k = 1.2e6 and 2 layers at k = 6e5 (stiffer than 3 layers, so
+that they stretch about as far, under the design stretch); l_b = 1/3
+(design stretch 3) and l_b = 0.75 (design stretch 1.33) at 3 layers and
+k = 4e5. One deviation from the shipped scene: the domain floor is moved
+from y = 0 to y = -80 m, so that the sagging membrane (its lowest particle
+reached y = -19 m, in the softest setting; the shipped floor would have
+stopped it) never lands on the floor, where fluid could not get below it.
+
+Leak test (``telesph.metrics.leaked_below_sheet``), every 0.5 s of
+simulated time: a fluid particle has leaked when it lies more than
+MARGIN = 0.5 l below the lowest body particle (any layer) in its column
+of width l (bins of 1 m along x). The counts with margins 0 and 2 l are
+kept too (``leaked_m0``, ``leaked_m2``): leaks here are breaches that
+drain, so the three differ only while fluid pours through (by up to 21
+particles in one sample) and agree in every final count. A leaked particle
+still sliding down beside the bag can count late; none counts early.
+
+Stretch: the arc length of the bottom layer (the polyline through its
+particles in their initial order, pinned ends included) over its rest
+length, i.e. the membrane's mean stretch. The largest in-layer
+nearest-neighbour spring ratio r / r0 (any layer) is kept as the local
+stretch (``local_stretch``); it runs 1.4-2.3x the mean one. The peak
+stretch of a run is the largest mean stretch sampled. The membrane
+bounces (d does not damp it fully): the peaks come at t = 8-39 s, mostly
+on the first rebound after the ramp (18-27 s), not at the end.
+
+Per run: the leaked count over time, the largest leaked count and
+fraction, the first leak (first sample with a leaked particle) and the
+first breach (more than 0.1 % leaked), each as the running maximum of the
+stretch at that sample, and the change of the count over the last 10 s.
+
+Targets (checked, for the better of ``literal`` and ``body_fluid``, picked
+from the data: fewer settings missing a target, then the smaller summed
+leaked fraction; the other one's values are in the notes):
+
+1. in every setting, at most 0.1 % of the fluid leaked in the samples
+   taken while the running maximum of the stretch is at most the design
+   stretch l / l_b (a run that diverged before that counts as 100 %);
+2. in every setting where ``off`` leaks more than 1 % of the fluid, the
+   better variant's largest leaked count at most 0.1 x that of ``off``,
+   whatever stretch it reached (``series["targets"]`` flags the settings
+   where it went beyond the design stretch: there METHOD.md section 8
+   expects L^dens only to delay the breach, and k = 1e5 shows it).
+
+Measured (threads = 1): ``body_fluid`` is the better variant; it meets
+target 1 in all 9 settings and target 2 in 4 of the 5 where ``off`` leaks:
+not one particle leaked in any run of peak stretch up to 2.59 (the shipped
+scene: 0 against 75 of 600 for ``off``); it first leaked at stretch 2.97,
+past the design stretch 2 (k = 1e5: 37 % against 74 %, ratio 0.50, still
+draining at 40 s). ``literal`` stretches further at the same k (body-body
+pressure self-pressurises the stretched sheet), seeps 1-3 particles from
+stretch 1.89 (0.17 % at k = 5e5, under the design stretch) and diverged
+with 2 layers (t = 9.4 s). ``off`` breached at stretch 1.12 with 1 layer
+(93 % drained), 1.81 with 2 (1.3 %), 2.57-2.74 with 3, and 1.79 at
+l_b = 1/3, well under that ratio's design stretch 3; at l_b = 0.75 it held
+up to 1.59, past its design stretch 1.33. So the design stretch does not
+mark where the conventional membrane fails. A breaching run is chaotic:
+an unrelated recompile of the spring kernel moved ``off`` at k = 2e5 from
+66 to 75 leaked particles; zero counts stayed zero.
+
+Runs that diverge (a particle passes the sound speed) are kept up to the
+last good sample and flagged. ``--quick``: 1 layer at k = 2e6 only, ``off``
+and ``body_fluid``, ramp 8 s, to 16 s; it checks both targets and that
+``body_fluid`` leaks no more than ``off``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from telesph import Simulation, scenefile
+from telesph.metrics import leaked_below_sheet
+from telesph.stages import Divergence
+
+from .common import Timer, at_most
+
+NAME = "penetration"
+SCENE = "membrane_2d"
+L_FLUID = 1.0  # fluid spacing l of the scene, m
+MARGIN = 0.5 * L_FLUID  # leak margin below the body's lower envelope, m
+FLOOR = -80.0  # domain floor, m (the scene's is 0)
+SAMPLE = 0.5  # sampling interval, s
+LEAK_LIMIT = 0.001  # target 1: largest leaked fraction up to the design stretch
+RATIO_LIMIT = 0.1  # target 2: better / off leaked counts
+OFF_LEAKS = 0.01  # target 2 applies where off leaks more than this fraction
+VARIANTS = {"off": ("off", False), "literal": ("literal", True),
+            "body_fluid": ("body_fluid", False)}  # name -> (body.ldens, body.body_pressure)
+CANDIDATES = ("literal", "body_fluid")
+
+# group, layers, body spacing l_b (m), spring coefficient k (N/m)
+SETTINGS = [("stretch", 3, 0.5, 1e6), ("stretch", 3, 0.5, 5e5), ("stretch", 3, 0.5, 3e5),
+            ("stretch", 3, 0.5, 2e5), ("stretch", 3, 0.5, 1e5),
+            ("layers", 1, 0.5, 1.2e6), ("layers", 2, 0.5, 6e5),
+            ("ratio", 3, 1.0 / 3.0, 4e5), ("ratio", 3, 0.75, 4e5)]
+QUICK_SETTINGS = [("layers", 1, 0.5, 2e6)]
+PAPER_K = 2e5  # the shipped scene's k, N/m
+
+
+def label(s: dict) -> str:
+    """Short unique name of a setting."""
+    return f"{s['layers']}L lb={s['spacing']:.3g} k={s['k']:.2g}"
+
+
+def make_scene(s: dict, variant: str, ramp: float, t_end: float):
+    """The membrane scene for one setting and variant (``--set``-style overrides)."""
+    ldens, body_pressure = VARIANTS[variant]
+    sets = ["solver.threads=1", f"domain.lo=[0.0, {FLOOR}]", f"gravity_ramp={ramp}",
+            f"solver.t_end={t_end}", f"body[0].k={s['k']!r}", f"body[0].layers={s['layers']}",
+            f"body[0].spacing={s['spacing']!r}", f'body[0].ldens="{ldens}"',
+            f"body[0].body_pressure={str(body_pressure).lower()}"]
+    return scenefile.load(SCENE, sets)
+
+
+def geometry(sim: Simulation) -> dict:
+    """Bottom-layer pids in x order, its rest arc length (m), and the in-layer springs."""
+    P, B = sim.particles, sim.bodies
+    pid, phase = P["pid"], P["phase"]
+    x0 = P.x[:, :2].astype(float)
+    body = phase > 0
+    y0 = np.full(int(pid.max()) + 1, np.nan)
+    y0[pid] = x0[:, 1]
+    bottom = body & np.isclose(x0[:, 1], x0[body, 1].min())
+    order = np.argsort(x0[bottom, 0])
+    rest_arc = float(np.linalg.norm(np.diff(x0[bottom][order], axis=0), axis=1).sum())
+    owner = np.repeat(np.arange(len(B.spr_start) - 1), np.diff(B.spr_start))
+    other = B.spr_other
+    spacing = float(B.diameter[1])
+    inlayer = ((owner < other) & np.isclose(B.spr_r0, spacing, rtol=1e-6)
+               & np.isclose(y0[owner], y0[other]))
+    return {"bottom": pid[bottom][order], "rest_arc": rest_arc, "a": owner[inlayer],
+            "b": other[inlayer], "r0": B.spr_r0[inlayer]}
+
+
+def measure(sim: Simulation, geo: dict) -> tuple[int, int, int, float, float, float]:
+    """Leaked counts (margins MARGIN, 0, 2 l), mean and local stretch, lowest body y (m)."""
+    P = sim.particles
+    pid, phase = P["pid"], P["phase"]
+    row = np.full(int(pid.max()) + 1, -1)
+    row[pid] = np.arange(P.n)
+    x = P.x[:, :2].astype(float)
+    xf, xb = x[phase == 0], x[phase > 0]
+    counts = [int(leaked_below_sheet(xf, xb, L_FLUID, m).sum())
+              for m in (MARGIN, 0.0, 2.0 * L_FLUID)]
+    bottom = x[row[geo["bottom"]]]
+    arc = float(np.linalg.norm(np.diff(bottom, axis=0), axis=1).sum()) / geo["rest_arc"]
+    r = np.linalg.norm(x[row[geo["a"]]] - x[row[geo["b"]]], axis=1)
+    return (*counts, arc, float(np.max(r / geo["r0"])), float(xb[:, 1].min()))
+
+
+def simulate(s: dict, variant: str, ramp: float, t_end: float) -> dict:
+    """One run, sampled every SAMPLE s; returns its series and summary (SI units)."""
+    sim = Simulation(make_scene(s, variant, ramp, t_end))
+    geo = geometry(sim)
+    n_fluid = int(np.count_nonzero(sim.particles["phase"] == 0))
+    cols = {k: [] for k in ("t", "leaked", "leaked_m0", "leaked_m2", "stretch",
+                            "local_stretch", "body_ymin")}
+    diverged = None
+
+    def record():
+        vals = measure(sim, geo)
+        for key, v in zip(cols, (sim.t, *vals), strict=True):
+            cols[key].append(v)
+
+    with Timer() as clock:
+        record()
+        while sim.t < t_end - 1e-9:
+            try:
+                sim.run(t_end=min(sim.t + SAMPLE, t_end))
+            except Divergence as err:
+                diverged = {"t": sim.t, "message": str(err).splitlines()[0]}
+                break
+            record()
+    out = {**s, "variant": variant, "n_fluid": n_fluid, "wall_s": clock.seconds,
+           "steps": sim.step_count, "diverged": diverged, "design": L_FLUID / s["spacing"],
+           **{k: np.asarray(v) for k, v in cols.items()}}
+    out.update(summarise(out))
+    return out
+
+
+def summarise(r: dict) -> dict:
+    """Peak stretch, largest leak, first breaches, leak up to the design stretch."""
+    t, leaked, stretch = r["t"], r["leaked"], r["stretch"]
+    reached = np.maximum.accumulate(stretch)  # the largest stretch so far at each sample
+    frac = leaked / r["n_fluid"]
+
+    def first(mask):
+        i = np.flatnonzero(mask)
+        return (float(t[i[0]]), float(reached[i[0]])) if len(i) else (None, None)
+
+    t_leak, s_leak = first(leaked > 0)
+    t_breach, s_breach = first(frac > LEAK_LIMIT)
+    within = reached <= r["design"]
+    never_beyond = bool(within.all())
+    if r["diverged"] is not None and never_beyond:
+        design_frac = 1.0  # lost before the design stretch: counts as a miss
+    else:
+        design_frac = float(frac[within].max()) if within.any() else 0.0
+    late = t >= t[-1] - 10.0 - 1e-9
+    return {"peak_stretch": float(stretch.max()), "peak_t": float(t[np.argmax(stretch)]),
+            "peak_local": float(r["local_stretch"].max()),
+            "lowest_body_y": float(r["body_ymin"].min()),
+            "max_leaked": int(leaked.max()), "max_frac": float(frac.max()),
+            "final_leaked": int(leaked[-1]), "final_frac": float(frac[-1]),
+            "change_last_10s": int(leaked[late].max() - leaked[late].min()),
+            "margin_spread": int(np.max(np.abs(np.stack([r["leaked_m0"], r["leaked_m2"]])
+                                               - leaked))),
+            "first_leak_t": t_leak, "first_leak_stretch": s_leak,
+            "breach_t": t_breach, "breach_stretch": s_breach,
+            "design_frac": design_frac, "within_design": never_beyond}
+
+
+def targets(runs: dict, settings: list[dict], variant: str) -> list[dict]:
+    """Target 1 and 2 values of ``variant`` per setting (dicts; ``None`` where not checked)."""
+    rows = []
+    for s in settings:
+        key = label(s)
+        off, cand = runs[(key, "off")], runs[(key, variant)]
+        ratio = cand["max_leaked"] / off["max_leaked"] if off["max_leaked"] else None
+        applies = off["max_frac"] > OFF_LEAKS
+        rows.append({"setting": key, "t1": cand["design_frac"],
+                     "t2": ratio if applies else None,
+                     "beyond_design": not cand["within_design"],
+                     "diverged": cand["diverged"] is not None})
+    return rows
+
+
+def misses(rows: list[dict]) -> int:
+    """How many target values miss their limits."""
+    return sum(int(r["t1"] > LEAK_LIMIT) + int(r["t2"] is not None and r["t2"] > RATIO_LIMIT)
+               for r in rows)
+
+
+def run(out, quick: bool) -> tuple[list, dict]:
+    """Every setting and variant; checks on the better L^dens variant."""
+    ramp, t_end = (8.0, 16.0) if quick else (20.0, 40.0)
+    names = ("off", "body_fluid") if quick else tuple(VARIANTS)
+    settings = [dict(zip(("group", "layers", "spacing", "k"), s, strict=True))
+                for s in (QUICK_SETTINGS if quick else SETTINGS)]
+    runs = {}
+    for s in settings:
+        for v in names:
+            runs[(label(s), v)] = simulate(s, v, ramp, t_end)
+    cands = [v for v in CANDIDATES if v in names]
+    table = {v: targets(runs, settings, v) for v in cands}
+    better = min(cands, key=lambda v: (misses(table[v]),
+                                       sum(runs[(label(s), v)]["max_frac"] for s in settings)))
+    others = [v for v in cands if v != better]
+    checks = []
+    leak_def = (f"leak: fluid > {MARGIN:g} m below the lowest body particle (any layer) in its "
+                f"{L_FLUID:g} m column; stretch: bottom-layer arc length / rest length")
+    for i, (s, row) in enumerate(zip(settings, table[better], strict=True)):
+        key = label(s)
+        r, off = runs[(key, better)], runs[(key, "off")]
+        params = {**s, "variant": better, "design_stretch": r["design"],
+                  "peak_stretch": r["peak_stretch"], "n_fluid": r["n_fluid"],
+                  "off_max_frac": off["max_frac"], "wall_s": r["wall_s"]}
+        note = f"{leak_def}; up to stretch {r['design']:.3g}"
+        note += "".join(f"; {v}: {table[v][i]['t1']:.4g}" for v in others)
+        if r["diverged"] is not None:
+            note += f"; diverged at t = {r['diverged']['t']:.2f} s"
+        checks.append(at_most(NAME, f"{key}: {better} leaked frac to design stretch",
+                              row["t1"], LEAK_LIMIT, note=note, params=params))
+        if row["t2"] is not None:
+            note = (f"{leak_def}; off leaks {off['max_leaked']} of {off['n_fluid']}, {better} "
+                    f"{r['max_leaked']}")
+            note += "".join(f"; {v}: {table[v][i]['t2']}" for v in others)
+            if row["beyond_design"]:
+                note += (f"; {better} stretched to {r['peak_stretch']:.3g}, beyond the design "
+                         f"stretch {r['design']:.3g}")
+            checks.append(at_most(NAME, f"{key}: {better} / off leaked count", row["t2"],
+                                  RATIO_LIMIT, note=note, params=params))
+    if quick:
+        s = settings[0]
+        bf, off = runs[(label(s), "body_fluid")], runs[(label(s), "off")]
+        checks.append(at_most(NAME, f"{label(s)}: body_fluid - off largest leaked count",
+                              bf["max_leaked"] - off["max_leaked"], 0.0, note=leak_def,
+                              params={**s, "off": off["max_leaked"],
+                                      "body_fluid": bf["max_leaked"]}))
+    series = {"runs": list(runs.values()), "better": better, "targets": table,
+              "settings": settings, "margin_m": MARGIN, "floor_m": FLOOR, "ramp_s": ramp,
+              "t_end_s": t_end, "quick": quick, "paper_k": PAPER_K,
+              "particles": sum(r["n_fluid"] for r in runs.values()),
+              "wall_s": {f"{k[0]} {k[1]}": r["wall_s"] for k, r in runs.items()}}
+    return checks, series
+
+
+STYLE = {"off": ("C3", "o", "off (conventional)"), "literal": ("C0", "s", "literal, body pressure"),
+         "body_fluid": ("C2", "^", "body-fluid")}
+
+
+def plot(series: dict, path) -> None:
+    """(a) leaks against time, (b) leaks against peak stretch, (c) per setting, (d) breaches."""
+    import matplotlib.pyplot as plt
+
+    runs = series["runs"]
+    variants = [v for v in VARIANTS if any(r["variant"] == v for r in runs)]
+    stretch_runs = [r for r in runs if r["group"] == "stretch"]
+    base = [r for r in stretch_runs if np.isclose(r["k"], series["paper_k"])] or \
+        [r for r in runs if label(r) == label(series["settings"][0])]
+    fig, axes = plt.subplots(2, 2, figsize=(13, 9.5))
+    ax = axes[0, 0]
+    twin = ax.twinx()
+    for r in base:
+        c, m, name = STYLE[r["variant"]]
+        ax.plot(r["t"], 100 * np.asarray(r["leaked"]) / r["n_fluid"], color=c, lw=1.5,
+                label=name)
+        twin.plot(r["t"], r["stretch"], color=c, lw=0.8, ls=":")
+    twin.axhline(base[0]["design"], color="k", lw=0.6, ls="--")
+    twin.set_ylim(0.95, 1.08 * max([base[0]["design"]] + [r["peak_stretch"] for r in base]))
+    twin.set_ylabel("mean stretch (dotted; dashed: design stretch)")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("leaked fluid (% of particles)")
+    ax.set_title(f"(a) leaks over time, {label(base[0])} N/m")
+    ax.legend(loc="upper left", fontsize=8)
+
+    ax = axes[0, 1]
+    if stretch_runs:
+        for v in variants:
+            rs = sorted((r for r in stretch_runs if r["variant"] == v),
+                        key=lambda r: r["peak_stretch"])
+            c, m, name = STYLE[v]
+            ax.plot([r["peak_stretch"] for r in rs], [100 * r["max_frac"] for r in rs],
+                    color=c, marker=m, label=name)
+            for r in rs:
+                if r["diverged"] is not None:
+                    ax.plot(r["peak_stretch"], 100 * r["max_frac"], "kx", ms=9)
+        ax.axvline(stretch_runs[0]["design"], color="k", ls="--", lw=0.8,
+                   label="design stretch l / l_b")
+        ax.set_yscale("symlog", linthresh=0.1)
+        ax.set_ylim(0, 200)
+        ax.axhline(100 * LEAK_LIMIT, color="grey", lw=0.6, ls=":")
+        ax.set_title("(b) 3 layers, l_b = 0.5 m: k sweep (x: diverged)")
+        ax.legend(fontsize=8)
+    else:
+        ax.text(0.5, 0.5, "no stretch sweep (--quick)", ha="center", transform=ax.transAxes)
+    ax.set_xlabel("peak mean stretch (arc length / rest length)")
+    ax.set_ylabel("largest leaked fraction (%)")
+
+    keys = [label(s) for s in series["settings"] if s["group"] != "stretch"]
+    keys += [label(s) for s in series["settings"] if s["group"] == "stretch"
+             and np.isclose(s["k"], series["paper_k"])]
+    by = {(label(r), r["variant"]): r for r in runs}
+    width = 0.8 / len(variants)
+    pos = np.arange(len(keys))
+    designs = np.array([by[(k, variants[0])]["design"] for k in keys])
+    for col, ax in enumerate(axes[1]):
+        for j, v in enumerate(variants):
+            c, m, name = STYLE[v]
+            xs = pos + (j - (len(variants) - 1) / 2) * width
+            rs = [by[(k, v)] for k in keys]
+            div = np.array([r["diverged"] is not None for r in rs])
+            if col == 0:
+                ax.bar(xs, [100 * r["max_frac"] for r in rs], width, color=c, label=name)
+                for xi, r, d in zip(xs, rs, div, strict=True):
+                    ax.text(xi, 100 * r["max_frac"], "div." if d else str(r["max_leaked"]),
+                            ha="center", va="bottom", fontsize=6)
+                continue
+            held = np.array([r["breach_stretch"] is None for r in rs])
+            ys = np.array([r["peak_stretch"] if h else r["breach_stretch"]
+                           for r, h in zip(rs, held, strict=True)])
+            ok = held & ~div
+            ax.scatter(xs[~held], ys[~held], color=c, marker=m, label=f"{name}: breached")
+            ax.scatter(xs[ok], ys[ok], facecolors="none", edgecolors=c, marker=m,
+                       label=f"{name}: held (at its peak)")
+            if div.any():
+                ax.scatter(xs[div], ys[div], color=c, marker="x", s=50,
+                           label=f"{name}: diverged (at its peak)")
+        ax.set_xticks(pos, [k.replace(" k=", "\nk=") + f"\ndesign {d:.3g}"
+                            for k, d in zip(keys, designs, strict=True)], fontsize=7)
+        if col == 0:
+            ax.set_yscale("symlog", linthresh=0.1)
+            ax.set_ylim(0, 200)
+            ax.axhline(100 * LEAK_LIMIT, color="grey", lw=0.6, ls=":")
+            ax.set_ylabel("largest leaked fraction (%; labels: particles)")
+            ax.set_title("(c) largest leaked fraction per setting (k in N/m, l_b in m)")
+            ax.legend(fontsize=7, loc="upper right")
+        else:
+            ax.hlines(designs, pos - 0.45, pos + 0.45, color="k", lw=1.5,
+                      label="design stretch l / l_b")
+            ax.set_ylabel("mean stretch (arc length / rest length)")
+            ax.set_title("(d) stretch reached at the first breach (> 0.1 % leaked)")
+            ax.legend(fontsize=6, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=3)
+    fig.suptitle(f"Penetration of a pinned membrane ({SCENE}, l = 1 m): leak = fluid > "
+                 f"{series['margin_m']:g} m below the body's lowest particle per 1 m column",
+                 fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
