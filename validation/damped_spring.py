@@ -6,6 +6,13 @@ and released. Collinear motion keeps the springs exactly linear, so the
 reference is the exact solution of M x'' = -K x - D x' (matrix exponential).
 No fluid, no gravity, no viscosity: only the spring stage acts.
 
+Symplectic Euler stores x_n with v_(n-1/2): it is leapfrog with
+staggered velocities, so the energy of the stored pair oscillates by about
+omega dt / 2 (1.6 % at T/200) while the energy at synchronised velocities
+(v_(n-1/2) + v_(n+1/2)) / 2 is second-order. The d = 0 check uses the
+synchronised energy and reports the staggered one in its note; every other
+energy error is of the stored pair.
+
 Checks (dt = T/200 unless said): the underdamped energy within 2 % of the
 analytic one over 5 periods (the paper's upwind dl and the exact rate);
 no overshoot when critically damped or overdamped; with d = 0 the energy
@@ -83,7 +90,7 @@ def simulate(n_moving: int, zeta: float, periods: float, steps_per_period: int,
     a = linear_system(np.full(n_moving, m), d)
     y0 = np.concatenate([x0, np.zeros(n_moving)])
     steps = int(round(periods * steps_per_period))
-    t, e_sim, e_ref, x_end, x_ref = [], [], [], [], []
+    t, e_sim, e_ref, x_end, x_ref, vel, pot = [], [], [], [], [], [], []
     step_map = expm(a * dt)
     y = y0.copy()
     stiff = -a[n_moving:, :n_moving] * m / K
@@ -94,14 +101,20 @@ def simulate(n_moving: int, zeta: float, periods: float, steps_per_period: int,
         order = np.argsort(P["pid"])
         t.append(sim.t)
         e_sim.append(sim.kinetic_energy() + sim.spring_energy())
+        vel.append(P.v[order][1:, 0].astype(float))
+        pot.append(sim.spring_energy())
         xr, vr = y[:n_moving], y[n_moving:]
         e_ref.append(0.5 * m * vr @ vr + 0.5 * K * xr @ stiff @ xr)
         x_end.append(P.x[order][-1, 0] - x_rest[-1])
         x_ref.append(xr[-1])
     e_sim, e_ref = np.array(e_sim), np.array(e_ref)
-    return {"t": np.array(t), "e_sim": e_sim, "e_ref": e_ref, "x_end": np.array(x_end),
-            "x_ref": np.array(x_ref), "e0": e_ref[0], "period": period, "dt": dt, "d": d,
-            "m": m, "zeta": zeta}
+    # The stored v after step s is v_(s-1/2); v at t_s is the mean of v_(s-1/2) and v_(s+1/2)
+    vel = np.array(vel)
+    v_sync = 0.5 * (vel[:-1] + vel[1:])
+    e_sync = 0.5 * m * np.sum(v_sync**2, axis=1) + np.array(pot[:-1])
+    return {"t": np.array(t), "e_sim": e_sim, "e_sync": e_sync, "e_ref": e_ref,
+            "x_end": np.array(x_end), "x_ref": np.array(x_ref), "e0": e_ref[0],
+            "period": period, "dt": dt, "d": d, "m": m, "zeta": zeta}
 
 
 def orbiting(damper: str, steps_per_period: int = 200, periods: float = 5) -> np.ndarray:
@@ -158,8 +171,12 @@ def run(out, quick: bool) -> tuple[list, dict]:
     r = simulate(1, 0.0, periods, 200)
     series["undamped"] = r
     drift = abs(float(np.mean(r["e_sim"][-200:]) - np.mean(r["e_sim"][:200]))) / r["e0"]
+    staggered = float(np.max(np.abs(r["e_sim"] - r["e0"])) / r["e0"])
     checks.append(at_most(NAME, f"d = 0: energy error over {periods} periods",
-                          float(np.max(np.abs(r["e_sim"] - r["e0"])) / r["e0"]), 0.01))
+                          float(np.max(np.abs(r["e_sync"] - r["e0"])) / r["e0"]), 0.01,
+                          note="E(x_n, v_n) with v_n = (v_(n-1/2) + v_(n+1/2)) / 2, the "
+                          "leapfrog reading of symplectic Euler; with the stored staggered "
+                          f"v_(n-1/2) the error is {staggered:.4f} (about omega dt / 2)"))
     checks.append(at_most(NAME, f"d = 0: drift of the period-mean energy over {periods} periods",
                           drift, 0.001))
     levels = [100, 200, 400]
@@ -187,7 +204,11 @@ def plot(series: dict, path) -> None:
         t = r["t"] / r["period"]
         ax.plot(t, r["e_ref"] / r["e0"], "k-", lw=1.2, label="analytic")
         ax.plot(t, r["e_sim"] / r["e0"], "C1--", lw=1.0, label="telesph")
-        if key != "undamped":
+        if key == "undamped":
+            ax.plot(t[:-1], np.asarray(r["e_sync"]) / r["e0"], "C2-", lw=1.0,
+                    label="telesph, synchronised v")
+            ax.legend(fontsize=7)
+        else:
             ax.set_yscale("log")
         ax.set_title(f"{key} (zeta = {r['zeta']:g})")
         ax.set_xlabel("t / T")

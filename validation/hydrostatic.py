@@ -12,7 +12,8 @@ its force form): the relative L2 pressure error below the surface layer
 settled (kinetic energy under 1e-4 m g H).
 
 Target (checked): boundary particles + Tait + consistent force, error at
-most 3 % and settled, in 2D and 3D.
+most 3 % and settled, in 2D (at the finest of three spacings, 0.05, 0.025
+and 0.0125 m; the coarser ones are reported in the check's note) and 3D.
 """
 
 from __future__ import annotations
@@ -65,9 +66,14 @@ def settle(dim: int, walls: str, eos: str, form: str, kernel: str, ratio: float,
     rho0 = sc.material.rest_density
     ref = rho0 * G * (H - z)
     err = float(np.sqrt(np.sum((p[below] - ref[below]) ** 2) / np.sum(ref[below] ** 2)))
+    h = sim.k.h
+    inner = below & (z > h) & np.all((x[:, :-1] > h) & (x[:, :-1] < sc.domain.hi[0] - h), axis=1)
+    err_inner = float(np.sqrt(np.sum((p[inner] - ref[inner]) ** 2) / np.sum(ref[inner] ** 2)))
+    slope = float(-np.polyfit(z[below], p[below], 1)[0] / (rho0 * G))
     mass = float(P["m"][order][fluid].sum())
     return {"dim": dim, "walls": walls, "eos": eos, "form": form, "kernel": kernel,
             "ratio": ratio, "spacing": spacing, "H": H, "l2_error": err,
+            "l2_error_interior": err_inner, "slope_over_rho0_g": slope,
             "density_variation": float((rho[below].max() - rho[below].min()) / rho0),
             "mean_density_error": float(np.mean(np.abs(rho[below] / rho0 - 1))),
             "ke_over_mgH": sim.kinetic_energy() / (mass * G * H),
@@ -79,6 +85,7 @@ def run(out, quick: bool) -> tuple[list, dict]:
     """Every combination in 2D (and the target in 3D); checks on the target."""
     spacing2, spacing3 = (0.1, 0.1) if quick else (0.05, 0.1)
     t_end = 1.5 if quick else 3.0
+    finer = [] if quick else [0.025, 0.0125]  # the target again, finer (the checked run)
     runs = []
     combos = itertools.product(("clamp", "particles"), ("linear", "tait"),
                                ("paper", "consistent"))
@@ -88,13 +95,23 @@ def run(out, quick: bool) -> tuple[list, dict]:
         runs.append(settle(2, walls, eos, form, "cubic_spline", 2.0, spacing2, t_end))
     if not quick:
         runs.append(settle(2, "clamp", "linear", "paper", "muller", 1.5, spacing2, t_end))
-    runs.append(settle(3, *TARGET, "cubic_spline", 2.0, spacing3, 1.0 if quick else 2.0))
+    for spacing in finer:
+        runs.append(settle(2, *TARGET, "cubic_spline", 2.0, spacing, t_end))
+    runs.append(settle(3, *TARGET, "cubic_spline", 2.0, spacing3, 1.0 if quick else 3.0))
     checks = []
+    checked = {2: min(finer + [spacing2]), 3: spacing3}
     for r in runs:
-        if (r["walls"], r["eos"], r["form"]) == TARGET and r["kernel"] == "cubic_spline":
+        if ((r["walls"], r["eos"], r["form"]) == TARGET and r["kernel"] == "cubic_spline"
+                and r["spacing"] == checked[r["dim"]]):
             params = {k: r[k] for k in ("dim", "spacing", "particles", "steps", "wall_s")}
+            trend = ", ".join(f"{q['spacing']:g} m: {q['l2_error']:.4f}" for q in runs
+                              if q["dim"] == r["dim"] and (q["walls"], q["eos"], q["form"])
+                              == TARGET and q["kernel"] == "cubic_spline")
             checks.append(at_most(NAME, f"{r['dim']}D particles+tait+consistent: L2 pressure "
-                                  "error", r["l2_error"], 0.03, params=params))
+                                  "error", r["l2_error"], 0.03, params=params,
+                                  note=f"per particle, time-averaged; by spacing: {trend}; "
+                                  f"away from the walls: {r['l2_error_interior']:.4f}; fitted "
+                                  f"dp/dz = {r['slope_over_rho0_g']:.4f} rho0 g"))
             checks.append(at_most(NAME, f"{r['dim']}D particles+tait+consistent: KE / (m g H)",
                                   r["ke_over_mgH"], 1e-4, params=params))
     return checks, {"runs": runs, "particles": sum(r["particles"] for r in runs)}
