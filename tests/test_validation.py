@@ -47,3 +47,16 @@ def test_validation_quick(tmp_path):
     # penetration, coarse: with L^dens (body-fluid pairs) no fluid gets through
     pen = [c for c in checks if c["case"] == "penetration"]
     assert pen and all(c["passed"] for c in pen), pen
+
+
+def test_a_run_of_some_cases_keeps_the_others_latest_entries():
+    from validation.__main__ import keep_others
+
+    old = {"quick": False, "cases": {"a": {"commit": "x"}, "b": {"commit": "x"}},
+           "checks": [{"case": "a", "metric": "m"}, {"case": "b", "metric": "m"}]}
+    new = {"quick": False, "cases": {}, "checks": []}
+    keep_others(new, old, ["b"])
+    assert list(new["cases"]) == ["a"] and [c["case"] for c in new["checks"]] == ["a"]
+    quick = {"quick": True, "cases": {}, "checks": []}
+    keep_others(quick, old, ["b"])  # quick and full results never mix
+    assert quick["cases"] == {} and quick["checks"] == []

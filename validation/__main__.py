@@ -1,8 +1,15 @@
-"""``python -m validation [CASE ...] [--quick] [--out DIR]``."""
+"""``python -m validation [CASE ...] [--quick] [--out DIR]``.
+
+Runs the cases (default: all), writes ``DIR/CASE.png`` and ``DIR/CASE.json``
+per case and ``DIR/summary.json``; a run of some cases keeps the other
+cases' latest entries in ``summary.json`` (each case records its commit and
+date). Prints this run's checks and exits 1 when one of them failed.
+"""
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from dataclasses import asdict
 from pathlib import Path
@@ -29,6 +36,14 @@ def _jsonable(obj):
     return obj
 
 
+def keep_others(summary: dict, old: dict, names: list[str]) -> None:
+    """Copy into ``summary`` the entries of ``old`` for cases not in ``names`` (same mode)."""
+    if old.get("quick") != summary["quick"]:
+        return
+    summary["cases"] = {k: v for k, v in old["cases"].items() if k not in names}
+    summary["checks"] = [c for c in old["checks"] if c["case"] not in names]
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m validation", description=__doc__)
     parser.add_argument("cases", nargs="*", help=f"cases (default: all): {', '.join(CASES)}")
@@ -41,6 +56,9 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"unknown case {unknown[0]!r}: allowed {', '.join(CASES)}")
     args.out.mkdir(parents=True, exist_ok=True)
     summary = {**provenance_block(), "quick": args.quick, "cases": {}, "checks": []}
+    previous = args.out / "summary.json"
+    if previous.exists():
+        keep_others(summary, json.loads(previous.read_text()), names)
     for name in names:
         case = CASES[name]
         with Timer() as clock:
@@ -50,17 +68,22 @@ def main(argv: list[str] | None = None) -> int:
                                                           "wall_s": clock.seconds,
                                                           "series": series}))
         summary["cases"][name] = {"wall_s": clock.seconds,
-                                  "particles": series.get("particles")}
+                                  "particles": series.get("particles"),
+                                  "commit": summary["commit"],
+                                  "created_utc": provenance_block()["created_utc"]}
         summary["checks"] += [asdict(c) for c in checks]
+    order = list(CASES)
+    summary["checks"].sort(key=lambda c: order.index(c["case"]))  # stable: keeps each case's
     write_json(args.out / "summary.json", _jsonable(summary))
-    width = max(len(c["metric"]) for c in summary["checks"])
+    current = [c for c in summary["checks"] if c["case"] in names]  # this run's cases only
+    width = max(len(c["metric"]) for c in current)
     print(f"{'case':<14} {'metric':<{width}} {'value':>11} {'ref':>9} {'tol':>9}  result")
-    for c in summary["checks"]:
+    for c in current:
         print(f"{c['case']:<14} {c['metric']:<{width}} {c['value']:>11.4g} "
               f"{c['reference']:>9.4g} {c['tolerance']:>9.4g}  "
               f"{'pass' if c['passed'] else 'FAIL'}")
-    failed = [c for c in summary["checks"] if not c["passed"]]
-    print(f"{len(summary['checks']) - len(failed)} passed, {len(failed)} failed")
+    failed = [c for c in current if not c["passed"]]
+    print(f"{len(current) - len(failed)} passed, {len(failed)} failed")
     return 1 if failed else 0
 
 

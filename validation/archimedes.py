@@ -12,7 +12,7 @@ paper's, and ``volume``, rest-volume summation).
     pairs), time-averaged over the last 12 s of 20 s (it fluctuates by about
     +-100 % from step to step; the standard error from 8 blocks is
     reported), against rho0 |g| V with V the box's area. Target within 5 %.
-(b) A free 16 l x 8 l box of specific gravity 0.5 (wide enough to float
+(b) A free 24 l x 12 l box of specific gravity 0.5 (wide enough to float
     upright: metacentric height > 0 needs width > 1.22 height), released
     with a draft of 0.4 of its height so that it has to settle. Draft =
     (free-surface level away from the box) - (bottom of the box), the bottom
@@ -20,6 +20,10 @@ paper's, and ``volume``, rest-volume summation).
     axis; the tilt (principal axis) is reported. The release sets the tank
     sloshing (seiche period 2 L / sqrt(g D), about 11 s), so the draft is
     averaged over the last 22 s of 45 s. Target: 0.5 of the height within 5 %.
+    The error falls with the box's size: a height of 6, 8 and 12 l gave
+    draft ratios 0.928, 0.937 and 0.965 (volume summation), a constant
+    excess buoyancy of about 0.2 l of depth, as if the fluid stood off the
+    body by a fifth of a spacing: resolve the draft by at least 6 l.
 (c) A free 6 l x 6 l box of specific gravity 0.7, fully submerged at rest,
     contracted uniformly by a factor s (``actuation.unit = "strain"``,
     eps = 1 - s, ramped over 1 s) and followed for 7 s more. It sinks when
@@ -110,7 +114,7 @@ def _axes(x: np.ndarray) -> tuple[np.ndarray, float]:
 
 def floating_draft(density: str, quick: bool, bh: float | None = None) -> dict:
     """(b): equilibrium draft of a free box of specific gravity 0.5 (2 bh x bh)."""
-    bh = bh or (4.0 if quick else 8.0)
+    bh = bh or (4.0 if quick else 12.0)
     bw = 2 * bh
     width, depth = 4 * bw, 3 * bh
     t_end, window = (10.0, 3.0) if quick else (45.0, 22.0)  # full: about two seiche periods

@@ -83,7 +83,7 @@ def settle(dim: int, walls: str, eos: str, form: str, kernel: str, ratio: float,
 
 def run(out, quick: bool) -> tuple[list, dict]:
     """Every combination in 2D (and the target in 3D); checks on the target."""
-    spacing2, spacing3 = (0.1, 0.1) if quick else (0.05, 0.1)
+    spacing2, spacing3 = (0.1, 0.1) if quick else (0.05, 0.05)
     t_end = 1.5 if quick else 3.0
     finer = [] if quick else [0.025, 0.0125]  # the target again, finer (the checked run)
     runs = []
