@@ -1,0 +1,95 @@
+"""What every paper figure shares: running a shipped scene into a run directory,
+reading its frames back, writing CSV series and provenance.
+
+A figure's data come from its run directory only (``scene.toml``,
+``run.json``, ``diagnostics.csv``, ``frames/*.vtu``), so what is plotted is
+what ParaView shows when the frames are opened.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import re
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import matplotlib
+import meshio
+import numpy as np
+
+matplotlib.use("Agg")
+
+from telesph import provenance, scenefile  # noqa: E402
+from telesph.runner import Run, RunResult  # noqa: E402
+
+DEFAULT_OUT = Path(__file__).resolve().parent / "output"
+
+
+def run_scene(scene: str, out: Path, sets: list[str] | tuple[str, ...] = (),
+              threads: int | None = None) -> RunResult:
+    """Run a shipped scene (or a file) with ``--set`` overrides into ``out`` (overwritten).
+
+    Raises RuntimeError when the run does not complete (diverged or
+    interrupted), naming the run directory.
+    """
+    sets = list(sets) + ([f"solver.threads={threads}"] if threads else [])
+    sc = scenefile.load(scene, sets)
+    result = Run(sc, out, source=scene, overrides=tuple(sets), overwrite=True,
+                 quiet=True).execute()
+    if result.status != "completed":
+        raise RuntimeError(f"{scene}: run {result.status} ({result.error}); see {out}")
+    return result
+
+
+@dataclass
+class Frame:
+    """One frame of a run directory: time (s), points (n, 3) m, point fields by name."""
+
+    t: float
+    points: np.ndarray
+    fields: dict
+
+    @property
+    def phase(self) -> np.ndarray:
+        return self.fields["phase"]
+
+
+def frames(run_dir: Path) -> Iterator[Frame]:
+    """The frames of a run directory in time order (read from its .pvd index)."""
+    run_dir = Path(run_dir)
+    pvd = next(run_dir.glob("*.pvd"))
+    for t, name in re.findall(r'timestep="([^"]+)"[^>]*file="([^"]+)"', pvd.read_text()):
+        mesh = meshio.read(run_dir / name)
+        yield Frame(float(t), np.asarray(mesh.points), dict(mesh.point_data))
+
+
+def diagnostics(run_dir: Path) -> dict[str, np.ndarray]:
+    """diagnostics.csv as columns."""
+    with open(Path(run_dir) / "diagnostics.csv") as f:
+        rows = list(csv.DictReader(f))
+    return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
+
+
+def run_info(run_dir: Path) -> dict:
+    """run.json of a run directory."""
+    return json.loads((Path(run_dir) / "run.json").read_text())
+
+
+def write_csv(path: Path, columns: dict[str, np.ndarray], header: str = "") -> None:
+    """Columns of equal length as CSV, with ``# `` comment lines of provenance first."""
+    names = list(columns)
+    data = np.column_stack([np.asarray(columns[n], float) for n in names])
+    prov = {"commit": provenance.git_commit(), "created_utc": provenance.utc_now()}
+    lines = [f"# {line}" for line in header.splitlines()] + [f"# {json.dumps(prov)}"]
+    with open(path, "w") as f:
+        f.write("\n".join(lines) + "\n" + ",".join(names) + "\n")
+        np.savetxt(f, data, delimiter=",", fmt="%.9g")
+
+
+def write_provenance(path: Path, extra: dict) -> None:
+    """A JSON file with the commit, machine, versions and the figure's own numbers."""
+    data = {"commit": provenance.git_commit(), "machine": provenance.machine_info(),
+            "versions": provenance.versions(), "created_utc": provenance.utc_now(), **extra}
+    Path(path).write_text(json.dumps(data, indent=2, default=float) + "\n")
