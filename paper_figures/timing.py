@@ -81,6 +81,6 @@ def make(out: Path, quick: bool) -> list[Path]:
              "|---|---|---|" + "---|" * len(thread_counts)]
     for r in rows:
         lines.append(f"| {r['scene']} | {r['fluid']} + {r['body']} | {r['paper_s']:g} | "
-                     + " | ".join(f"{r[f'per_step_s_{n}t']:.4f}" for n in thread_counts) + " |")
+                     + " | ".join(f"{r[f'per_step_s_{n}t']:.3g}" for n in thread_counts) + " |")
     (out / "timing.md").write_text("\n".join(lines) + "\n")
     return [out / "timing.csv", out / "timing.json", out / "timing.md"]
