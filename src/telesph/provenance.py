@@ -59,13 +59,15 @@ def versions() -> dict[str, str | None]:
 def git_commit(root: Path = PACKAGE_DIR) -> str | None:
     """``git rev-parse HEAD`` of the checkout holding ``root``, ``-dirty`` if it has changes.
 
+    Changes to tracked files under any ``output/`` folder (committed results
+    that a study rewrites) do not make it dirty: they are results, not code.
     None when ``root`` is not inside a git checkout (an installed wheel) or git is missing.
     """
     try:
         run = dict(cwd=root, capture_output=True, text=True, check=True, timeout=30)
         head = subprocess.run(["git", "rev-parse", "HEAD"], **run).stdout.strip()
-        status = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
-                                **run).stdout
+        status = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--",
+                                 ":/", ":(top,exclude,glob)**/output/**"], **run).stdout
     except (OSError, subprocess.SubprocessError):
         return None
     return (head + ("-dirty" if status.strip() else "")) if head else None
