@@ -5,14 +5,17 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
-from types import ModuleType
 
-from . import throughput
+from . import profile, scaling, throughput
 
-# name -> module with ``run(out: Path, quick: bool) -> dict``; add new studies here.
-STUDIES: dict[str, ModuleType] = {
-    "throughput": throughput,
+# name -> ``run(out: Path, quick: bool) -> dict``; add new studies here.
+STUDIES: dict[str, Callable[[Path, bool], dict]] = {
+    "throughput": throughput.run,
+    "scaling": scaling.run_scaling,
+    "memory": scaling.run_memory,
+    "profile": profile.run,
 }
 
 DEFAULT_OUT = Path(__file__).resolve().parent / "output"
@@ -34,7 +37,7 @@ def main(argv: list[str] | None = None) -> int:
     for name in names:
         print(f"== {name}{' (quick)' if args.quick else ''} -> {out}", flush=True)
         t0 = time.perf_counter()
-        STUDIES[name].run(out, args.quick)
+        STUDIES[name](out, args.quick)
         print(f"== {name} done in {time.perf_counter() - t0:.1f} s", flush=True)
     return 0
 

@@ -15,17 +15,38 @@ The JSON argument gives ``spacing``, ``width``, ``tank`` (m), ``walls``,
 - ``timed_s``: the next ``steps`` steps, and each of them in ``step_s``;
 
 and prints one JSON object on the last line of stdout. ``particle_steps_per_s``
-is fluid particles x steps / ``timed_s``; ``cpu_s`` is the process CPU time
-(all threads, s) of the timed steps. Nothing is written to disk.
+is fluid particles x steps / ``timed_s``; ``peak_rss_bytes`` the process's
+peak resident memory at the end (``peak_rss_after_import_bytes`` after the
+imports); ``precision`` (optional in the JSON) picks float64 or float32;
+``cpu_s`` is the process CPU time (all threads, s) of the timed steps. Nothing is written to disk.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import resource
 import sys
 import time
 import warnings
+
+
+def peak_rss_bytes() -> int:
+    """Peak resident memory of this process so far, bytes.
+
+    ``VmHWM`` of /proc/self/status where there is one: Linux's ``ru_maxrss``
+    survives ``exec``, so a worker started by a large parent would report the
+    parent's size. Elsewhere ``ru_maxrss`` (KiB on Linux, bytes on macOS).
+    """
+    try:
+        with open("/proc/self/status", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    rss = int(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+    return rss if sys.platform == "darwin" else rss * 1024
 
 
 def measure(cfg: dict) -> dict:
@@ -37,13 +58,15 @@ def measure(cfg: dict) -> dict:
     from telesph import PHASE_FLUID, PHASE_WALL, Simulation, scenes
 
     import_s = time.perf_counter() - t0
+    rss_import = peak_rss_bytes()
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         t0 = time.perf_counter()
         scene = scenes.dam_break(dim=3, spacing=cfg["spacing"], width=cfg["width"],
                                  tank=cfg["tank"], walls=cfg["walls"], dt=cfg["dt"],
-                                 threads=cfg["threads"])
+                                 threads=cfg["threads"],
+                                 precision=cfg.get("precision", "float64"))
         sim = Simulation(scene)
         setup_s = time.perf_counter() - t0
 
@@ -90,6 +113,9 @@ def measure(cfg: dict) -> dict:
         "particle_steps_per_s": fluid * steps / timed_s,
         "sim_time_s": sim.t,
         "v_max_m_per_s": sim.v_max,
+        "precision": scene.solver.precision,
+        "peak_rss_after_import_bytes": rss_import,
+        "peak_rss_bytes": peak_rss_bytes(),
         "warnings": [str(w.message) for w in caught],
     }
 
