@@ -13,7 +13,11 @@ threshold (METHOD.md section 7 item 6):
   variant is bitwise the body-fluid one (measured: identical positions at
   t = 8 s), so it would not be a separate variant;
 - ``body_fluid``: L^dens in body-fluid pairs only, no body-body pressure
-  (the scene's default).
+  (the scene's default);
+- ``rest_volume``: rest-volume density summation (``solver.density =
+  "volume"``) with the rest volume of a body particle divided by L^dens in
+  every density sum, body-body pressure on (METHOD.md 7.6 b; the variant
+  that gave the Archimedes case its sink threshold).
 
 Settings (layers, body spacing l_b in m, spring coefficient k in N/m;
 d = 3000 N s/m, h_spr = 2.1 l_b throughout): a stretch sweep at the paper's
@@ -104,9 +108,11 @@ SAMPLE = 0.5  # sampling interval, s
 LEAK_LIMIT = 0.001  # target 1: largest leaked fraction up to the design stretch
 RATIO_LIMIT = 0.1  # target 2: better / off leaked counts
 OFF_LEAKS = 0.01  # target 2 applies where off leaks more than this fraction
-VARIANTS = {"off": ("off", False), "literal": ("literal", True),
-            "body_fluid": ("body_fluid", False)}  # name -> (body.ldens, body.body_pressure)
-CANDIDATES = ("literal", "body_fluid")
+# name -> (body.ldens, body.body_pressure, solver.density)
+VARIANTS = {"off": ("off", False, "mass"), "literal": ("literal", True, "mass"),
+            "body_fluid": ("body_fluid", False, "mass"),
+            "rest_volume": ("rest_volume", True, "volume")}
+CANDIDATES = ("literal", "body_fluid", "rest_volume")
 
 # group, layers, body spacing l_b (m), spring coefficient k (N/m)
 SETTINGS = [("stretch", 3, 0.5, 1e6), ("stretch", 3, 0.5, 5e5), ("stretch", 3, 0.5, 3e5),
@@ -124,11 +130,11 @@ def label(s: dict) -> str:
 
 def make_scene(s: dict, variant: str, ramp: float, t_end: float):
     """The membrane scene for one setting and variant (``--set``-style overrides)."""
-    ldens, body_pressure = VARIANTS[variant]
+    ldens, body_pressure, density = VARIANTS[variant]
     sets = ["solver.threads=1", f"domain.lo=[0.0, {FLOOR}]", f"gravity_ramp={ramp}",
             f"solver.t_end={t_end}", f"body[0].k={s['k']!r}", f"body[0].layers={s['layers']}",
             f"body[0].spacing={s['spacing']!r}", f'body[0].ldens="{ldens}"',
-            f"body[0].body_pressure={str(body_pressure).lower()}"]
+            f"body[0].body_pressure={str(body_pressure).lower()}", f'solver.density="{density}"']
     return scenefile.load(SCENE, sets)
 
 
@@ -306,7 +312,8 @@ def run(out, quick: bool) -> tuple[list, dict]:
 
 
 STYLE = {"off": ("C3", "o", "off (conventional)"), "literal": ("C0", "s", "literal, body pressure"),
-         "body_fluid": ("C2", "^", "body-fluid")}
+         "body_fluid": ("C2", "^", "body-fluid"),
+         "rest_volume": ("C1", "D", "rest volume (volume summation), body pressure")}
 
 
 def plot(series: dict, path) -> None:
