@@ -67,21 +67,22 @@ leaked fraction; the other one's values are in the notes):
    where it went beyond the design stretch: there METHOD.md section 8
    expects L^dens only to delay the breach, and k = 1e5 shows it).
 
-Measured (threads = 1): ``body_fluid`` is the better variant; it meets
-target 1 in all 9 settings and target 2 in 4 of the 5 where ``off`` leaks:
-not one particle leaked in any run of peak stretch up to 2.59 (the shipped
-scene: 0 against 75 of 600 for ``off``); it first leaked at stretch 2.97,
-past the design stretch 2 (k = 1e5: 37 % against 74 %, ratio 0.50, still
-draining at 40 s). ``literal`` stretches further at the same k (body-body
-pressure self-pressurises the stretched sheet), seeps 1-3 particles from
-stretch 1.89 (0.17 % at k = 5e5, under the design stretch) and diverged
-with 2 layers (t = 9.4 s). ``off`` breached at stretch 1.12 with 1 layer
-(93 % drained), 1.81 with 2 (1.3 %), 2.57-2.74 with 3, and 1.79 at
-l_b = 1/3, well under that ratio's design stretch 3; at l_b = 0.75 it held
-up to 1.59, past its design stretch 1.33. So the design stretch does not
-mark where the conventional membrane fails. A breaching run is chaotic:
-an unrelated recompile of the spring kernel moved ``off`` at k = 2e5 from
-66 to 75 leaked particles; zero counts stayed zero.
+Measured (threads = 1): ``rest_volume`` is the better variant and meets both
+targets in all 9 settings: not one particle leaked in any run, up to a peak
+stretch of 3.81 (k = 1e5, where ``off`` lost 442 of 600). ``body_fluid``
+meets target 1 in all 9 and target 2 in 4 of the 5 where ``off`` leaks: no
+leak up to a peak stretch of 2.59 (the shipped scene: 0 against 75 of 600
+for ``off``), first leak at 2.97, past the design stretch 2 (k = 1e5: 37 %
+against 74 %, ratio 0.50). ``literal`` stretches further at the same k
+(body-body pressure self-pressurises the stretched sheet), seeps 1-3
+particles from stretch 1.89 (0.17 % at k = 5e5, under the design stretch)
+and diverged with 2 layers (t = 9.4 s). ``off`` breached at stretch 1.12
+with 1 layer (93 % drained), 1.81 with 2 (1.3 %), 2.57-2.74 with 3, and 1.79
+at l_b = 1/3, well under that ratio's design stretch 3; at l_b = 0.75 it
+held up to 1.59, past its design stretch 1.33. So the design stretch does
+not mark where the conventional membrane fails. A breaching run is chaotic:
+an unrelated recompile of the spring kernel moved ``off`` at k = 2e5 from 66
+to 75 leaked particles; zero counts stayed zero.
 
 Runs that diverge (a particle passes the sound speed) are kept up to the
 last good sample and flagged. ``--quick``: 1 layer at k = 2e6 only, ``off``
