@@ -88,6 +88,27 @@ def write_csv(path: Path, columns: dict[str, np.ndarray], header: str = "") -> N
         np.savetxt(f, data, delimiter=",", fmt="%.9g")
 
 
+def circles(ax, xy: np.ndarray, d: float, **kw):
+    """Circles of diameter ``d`` in data units at ``xy`` (n, 2); kw go to EllipseCollection."""
+    from matplotlib.collections import EllipseCollection
+
+    n = len(xy)
+    col = EllipseCollection(np.full(n, d), np.full(n, d), np.zeros(n), units="xy",
+                            offsets=xy, offset_transform=ax.transData, **kw)
+    ax.add_collection(col)
+    return col
+
+
+def save_small_png(fig, path: Path, dpi: int = 100) -> None:
+    """Save at ``dpi`` with a 256-colour palette (a third of the bytes of full colour)."""
+    from PIL import Image
+
+    fig.set_dpi(dpi)
+    fig.canvas.draw()
+    rgb = Image.fromarray(np.asarray(fig.canvas.buffer_rgba())).convert("RGB")
+    rgb.quantize(colors=256, method=Image.Quantize.MEDIANCUT).save(path, optimize=True)
+
+
 def write_provenance(path: Path, extra: dict) -> None:
     """A JSON file with the commit, machine, versions and the figure's own numbers."""
     data = {"commit": provenance.git_commit(), "machine": provenance.machine_info(),

@@ -46,7 +46,16 @@ from scipy.spatial import cKDTree
 from telesph import scenefile
 from telesph.metrics import leaked_below_sheet
 
-from .common import diagnostics, frames, run_info, run_scene, write_csv, write_provenance
+from .common import (
+    circles,
+    diagnostics,
+    frames,
+    run_info,
+    run_scene,
+    save_small_png,
+    write_csv,
+    write_provenance,
+)
 
 L_FLUID = 1.0  # fluid spacing l of both scenes, m: the leak counter's column width
 MARGIN = 0.5 * L_FLUID  # leak margin below the body's lower envelope, m
@@ -232,14 +241,9 @@ def caption(setup: Setup, params: dict, res: dict[str, dict]) -> str:
 
 
 def _circles(ax, xy: np.ndarray, diameter: float, colour, zorder: int, alpha: float = 1.0):
-    from matplotlib.collections import EllipseCollection
-
-    if not len(xy):
-        return
-    w = np.full(len(xy), diameter)
-    ax.add_collection(EllipseCollection(w, w, np.zeros(len(xy)), units="xy", offsets=xy,
-                                        offset_transform=ax.transData, facecolors=colour,
-                                        edgecolors="none", alpha=alpha, zorder=zorder))
+    if len(xy):
+        circles(ax, xy, diameter, facecolors=colour, edgecolors="none", alpha=alpha,
+                zorder=zorder)
 
 
 def draw_section(ax, snap: dict, setup: Setup, body_d: float, lim: dict) -> None:
@@ -379,21 +383,8 @@ def plot(path: Path, setup: Setup, res: dict[str, dict], text: str) -> None:
     tax.axis("off")
     tax.text(0.0, 1.0, "\n".join(lines), fontsize=7, va="top", ha="left",
              transform=tax.transAxes, linespacing=1.25)
-    save_small(fig, path)
+    save_small_png(fig, path)
     plt.close(fig)
-
-
-def save_small(fig, path: Path, dpi: int = 100, colours: int = 256) -> None:
-    """Save as a palette PNG (an adaptive palette of ``colours``): a few hundred kB."""
-    import io
-
-    from PIL import Image
-
-    buf = io.BytesIO()
-    fig.savefig(buf, dpi=dpi, format="png")
-    buf.seek(0)
-    img = Image.open(buf).convert("RGB").quantize(colors=colours, method=Image.Quantize.FASTOCTREE)
-    img.save(path, optimize=True)
 
 
 def make_one(out: Path, setup: Setup, threads: int = 1) -> list[Path]:

@@ -39,14 +39,23 @@ from pathlib import Path
 
 import numpy as np
 from matplotlib import pyplot as plt
-from matplotlib.collections import EllipseCollection
 from matplotlib.colors import ListedColormap
 from scipy.spatial import ConvexHull
 
 from telesph import scenefile
 from telesph.actuation import force_at
 
-from .common import Frame, diagnostics, frames, run_info, run_scene, write_csv, write_provenance
+from .common import (
+    Frame,
+    circles,
+    diagnostics,
+    frames,
+    run_info,
+    run_scene,
+    save_small_png,
+    write_csv,
+    write_provenance,
+)
 
 SCENE = "telescopic_box_2d"
 THREADS = 1
@@ -220,13 +229,6 @@ def phase_numbers(s: dict[str, np.ndarray], times: tuple[float, ...]) -> dict:
 
 # -- drawing ----------------------------------------------------------------
 
-def _circles(ax, xy: np.ndarray, d: float, **kw) -> EllipseCollection:
-    """Circles of diameter d in data units at xy."""
-    n = len(xy)
-    col = EllipseCollection(np.full(n, d), np.full(n, d), np.zeros(n), units="xy",
-                            offsets=xy, offset_transform=ax.transData, **kw)
-    ax.add_collection(col)
-    return col
 
 
 def draw(path: Path, s: dict[str, np.ndarray], fr: list[Frame], sc, idx: list[int],
@@ -293,10 +295,10 @@ def draw(path: Path, s: dict[str, np.ndarray], fr: list[Frame], sc, idx: list[in
         ax = fig.add_subplot(grid[4, n])
         f = fr[i]
         fl, bd = f.phase == 0, f.phase > 0
-        col = _circles(ax, f.points[fl, :2], l, cmap=WATER, lw=0)
+        col = circles(ax, f.points[fl, :2], l, cmap=WATER, lw=0)
         col.set_array(speeds[n])
         col.set_clim(0.0, vmax)
-        _circles(ax, f.points[bd, :2], lb, facecolors="tab:orange", edgecolors="saddlebrown",
+        circles(ax, f.points[bd, :2], lb, facecolors="tab:orange", edgecolors="saddlebrown",
                  linewidths=0.3)
         ax.axhline(s["free_surface"][i], color="tab:blue", lw=0.6, ls="--")
         ax.set_xlim(cx - half, cx + half)
@@ -314,16 +316,6 @@ def draw(path: Path, s: dict[str, np.ndarray], fr: list[Frame], sc, idx: list[in
     fig.colorbar(col, cax=cax, label="fluid speed (m/s)")
     save_small_png(fig, path)
     plt.close(fig)
-
-
-def save_small_png(fig, path: Path, dpi: int = 100) -> None:
-    """Save at ``dpi`` with a 256-colour palette (a third of the bytes of full colour)."""
-    from PIL import Image
-
-    fig.set_dpi(dpi)
-    fig.canvas.draw()
-    rgb = Image.fromarray(np.asarray(fig.canvas.buffer_rgba())).convert("RGB")
-    rgb.quantize(colors=256, method=Image.Quantize.MEDIANCUT).save(path, optimize=True)
 
 
 # -- the figure -------------------------------------------------------------

@@ -47,14 +47,23 @@ from pathlib import Path
 
 import numpy as np
 from matplotlib import pyplot as plt
-from matplotlib.collections import EllipseCollection
 from matplotlib.patches import Polygon, Rectangle
 from scipy import ndimage
 
 from telesph import scenefile
 from telesph.actuation import force_at
 
-from .common import Frame, diagnostics, frames, run_info, run_scene, write_csv, write_provenance
+from .common import (
+    Frame,
+    circles,
+    diagnostics,
+    frames,
+    run_info,
+    run_scene,
+    save_small_png,
+    write_csv,
+    write_provenance,
+)
 
 SCENE = "jellyfish_2d"
 SCENE_3D = "jellyfish_3d"
@@ -263,13 +272,6 @@ def snapshot_indices(s: dict[str, np.ndarray], pl: list[tuple[float, float]],
 
 # -- drawing ----------------------------------------------------------------
 
-def _circles(ax, xy: np.ndarray, d: float, **kw) -> EllipseCollection:
-    """Circles of diameter d in data units at xy."""
-    n = len(xy)
-    col = EllipseCollection(np.full(n, d), np.full(n, d), np.zeros(n), units="xy",
-                            offsets=xy, offset_transform=ax.transData, **kw)
-    ax.add_collection(col)
-    return col
 
 
 def _section(f: Frame, dim: int, y0: float, half: float) -> np.ndarray:
@@ -312,7 +314,7 @@ def draw_bell(ax, xb: np.ndarray, ref: dict, sc, y0: float, cell: float,
         inner = inner[np.argsort(ref["signed"][inner])]
         ax.add_patch(Polygon(np.vstack([xz[outer], xz[inner[::-1]]]), closed=True, fc=face,
                              ec=edge, lw=0.8, zorder=3))
-        _circles(ax, xz, lb, facecolors=face, edgecolors="none", zorder=3)
+        circles(ax, xz, lb, facecolors=face, edgecolors="none", zorder=3)
         return
     sel = np.abs(xb[:, 1] - y0) <= lb
     x0, x1, z0, z1 = extent
@@ -444,16 +446,6 @@ def draw(path: Path, s: dict, c: dict, fr: list[Frame], fc: list[Frame], sc, ref
     fig.colorbar(im, cax=cax, label="fluid vertical velocity (m/s)", extend="both")
     save_small_png(fig, path)
     plt.close(fig)
-
-
-def save_small_png(fig, path: Path, dpi: int = 100) -> None:
-    """Save at ``dpi`` with a 256-colour palette (a third of the bytes of full colour)."""
-    from PIL import Image
-
-    fig.set_dpi(dpi)
-    fig.canvas.draw()
-    rgb = Image.fromarray(np.asarray(fig.canvas.buffer_rgba())).convert("RGB")
-    rgb.quantize(colors=256, method=Image.Quantize.MEDIANCUT).save(path, optimize=True)
 
 
 # -- the figure -------------------------------------------------------------
