@@ -8,8 +8,10 @@ Two families, selected per scene:
   spline for density, its gradient for pressure, and Brookshaw's Laplacian
   L = -2 W'(r) / r for viscosity.
 - ``wendland`` (Wendland's C2 function, q = r / h): W = c (1 - q)^4 (1 + 4 q)
-  for density, its gradient and Brookshaw's Laplacian. It has no pairing
-  instability (Dehnen & Aly 2012) and gives a smoother pressure field.
+  for density, its gradient and Brookshaw's Laplacian; free of the pairing
+  instability (Dehnen & Aly 2012). On the hydrostatic column it did not
+  lower the pressure scatter (8.7-9.6 % against the spline's 11.9 % at
+  h = 2-3 l, 5 cm spacing).
 
 ``h`` is always the support radius (the paper's r_e): every kernel is zero for
 r >= h. A kernel is described by a float64 array ``kc`` of length 5,

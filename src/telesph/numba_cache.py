@@ -32,8 +32,8 @@ def source_hash(package_dir: Path) -> str:
 
 def configure(package_dir: Path) -> Path:
     """Set ``numba.config.CACHE_DIR`` for this source version; returns the folder."""
-    base = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"))
+    base = (os.environ.get("NUMBA_CACHE_DIR") or os.environ.get("XDG_CACHE_HOME")
+            or os.path.expanduser("~/.cache"))
     root = Path(base) / "telesph"
     folder = root / source_hash(package_dir)
     try:
