@@ -88,6 +88,13 @@ def write_csv(path: Path, columns: dict[str, np.ndarray], header: str = "") -> N
         np.savetxt(f, data, delimiter=",", fmt="%.9g")
 
 
+def read_csv(path: Path) -> dict[str, np.ndarray]:
+    """A CSV written by :func:`write_csv` as columns (the ``# `` lines skipped)."""
+    lines = [ln for ln in Path(path).read_text().splitlines() if not ln.startswith("#")]
+    data = np.loadtxt(lines[1:], delimiter=",", ndmin=2)
+    return {name: data[:, i] for i, name in enumerate(lines[0].split(","))}
+
+
 def circles(ax, xy: np.ndarray, d: float, **kw):
     """Circles of diameter ``d`` in data units at ``xy`` (n, 2); kw go to EllipseCollection."""
     from matplotlib.collections import EllipseCollection

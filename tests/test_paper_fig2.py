@@ -5,14 +5,13 @@ conventional model (L^dens off) leaks. Numbers are read from the figure's
 CSV and cross-checked against its run directories.
 """
 
-import csv
 import json
 
 import numpy as np
 import pytest
 
 from paper_figures import fig2
-from paper_figures.common import frames
+from paper_figures.common import frames, read_csv
 from telesph.metrics import leaked_below_sheet
 
 STEM = fig2.SETUP_2D.stem
@@ -28,9 +27,7 @@ def made(tmp_path_factory):
 @pytest.fixture(scope="module")
 def series(made):
     out, _ = made
-    with open(out / f"{STEM}_leaks.csv") as f:
-        rows = list(csv.DictReader(line for line in f if not line.startswith("#")))
-    return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
+    return read_csv(out / f"{STEM}_leaks.csv")
 
 
 @pytest.fixture(scope="module")

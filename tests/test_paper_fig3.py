@@ -19,16 +19,9 @@ if str(ROOT) not in sys.path:  # paper_figures/ is a folder of the repository, n
     sys.path.insert(0, str(ROOT))
 
 from paper_figures import fig3  # noqa: E402
+from paper_figures.common import read_csv  # noqa: E402
 
 WINDOW = 6.0  # s, averaging window for the float, inflated and final heights
-
-
-def load(path: Path) -> dict[str, np.ndarray]:
-    """fig3_series.csv as columns (comment lines skipped)."""
-    lines = [line for line in Path(path).read_text().splitlines() if not line.startswith("#")]
-    names = lines[0].split(",")
-    data = np.loadtxt(lines[1:], delimiter=",", ndmin=2)
-    return {name: data[:, i] for i, name in enumerate(names)}
 
 
 def phases(d: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -60,7 +53,7 @@ def quick(tmp_path_factory) -> tuple[Path, list[Path]]:
 
 @pytest.fixture(scope="module")
 def d(quick) -> dict[str, np.ndarray]:
-    return load(quick[0] / "fig3_series.csv")
+    return read_csv(quick[0] / "fig3_series.csv")
 
 
 @pytest.fixture(scope="module")

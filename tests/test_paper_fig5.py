@@ -20,14 +20,7 @@ if str(ROOT) not in sys.path:  # paper_figures/ is a folder of the repository, n
     sys.path.insert(0, str(ROOT))
 
 from paper_figures import fig5  # noqa: E402
-
-
-def load(path: Path) -> dict[str, np.ndarray]:
-    """fig5_series.csv as columns (comment lines skipped)."""
-    lines = [line for line in Path(path).read_text().splitlines() if not line.startswith("#")]
-    names = lines[0].split(",")
-    data = np.loadtxt(lines[1:], delimiter=",", ndmin=2)
-    return {name: data[:, i] for i, name in enumerate(names)}
+from paper_figures.common import read_csv  # noqa: E402
 
 
 def pulse_windows(d: dict[str, np.ndarray]) -> list[tuple[int, int]]:
@@ -46,7 +39,7 @@ def made(tmp_path_factory) -> tuple[Path, list[Path]]:
 
 @pytest.fixture(scope="module")
 def data(made) -> dict[str, np.ndarray]:
-    return load(made[0] / "fig5_series.csv")
+    return read_csv(made[0] / "fig5_series.csv")
 
 
 def test_outputs(made):

@@ -165,7 +165,7 @@ def squeezed(s: float, density: str, ldens: str, body_pressure: bool, quick: boo
     slope = float(np.polyfit(t[late], z[late], 1)[0])
     return {"s": s, "density": density, "ldens": ldens, "body_pressure": body_pressure,
             "t": t, "z": z - z[0], "velocity": slope,
-            "area_ratio": float(np.mean(np.array(area)[late]) / (side + 0.0) ** 2),
+            "area_ratio": float(np.mean(np.array(area)[late]) / side**2),
             "particles": int(sim.particles.n), "steps": sim.step_count,
             "wall_s": clock.seconds}
 

@@ -67,7 +67,8 @@ def settle(dim: int, walls: str, eos: str, form: str, kernel: str, ratio: float,
     ref = rho0 * G * (H - z)
     err = float(np.sqrt(np.sum((p[below] - ref[below]) ** 2) / np.sum(ref[below] ** 2)))
     h = sim.k.h
-    inner = below & (z > h) & np.all((x[:, :-1] > h) & (x[:, :-1] < sc.domain.hi[0] - h), axis=1)
+    walls_hi = np.asarray(sc.domain.hi[:-1]) - h  # side walls, per horizontal axis
+    inner = below & (z > h) & np.all((x[:, :-1] > h) & (x[:, :-1] < walls_hi), axis=1)
     err_inner = float(np.sqrt(np.sum((p[inner] - ref[inner]) ** 2) / np.sum(ref[inner] ** 2)))
     slope = float(-np.polyfit(z[below], p[below], 1)[0] / (rho0 * G))
     mass = float(P["m"][order][fluid].sum())
