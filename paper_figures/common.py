@@ -8,20 +8,16 @@ what ParaView shows when the frames are opened.
 
 from __future__ import annotations
 
-import csv
 import json
-import re
-from collections.abc import Iterator
-from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib
-import meshio
 import numpy as np
 
 matplotlib.use("Agg")
 
 from telesph import provenance, scenefile  # noqa: E402
+from telesph.rundir import Frame, diagnostics, frames, run_info  # noqa: E402, F401
 from telesph.runner import Run, RunResult  # noqa: E402
 
 DEFAULT_OUT = Path(__file__).resolve().parent / "output"
@@ -41,40 +37,6 @@ def run_scene(scene: str, out: Path, sets: list[str] | tuple[str, ...] = (),
     if result.status != "completed":
         raise RuntimeError(f"{scene}: run {result.status} ({result.error}); see {out}")
     return result
-
-
-@dataclass
-class Frame:
-    """One frame of a run directory: time (s), points (n, 3) m, point fields by name."""
-
-    t: float
-    points: np.ndarray
-    fields: dict
-
-    @property
-    def phase(self) -> np.ndarray:
-        return self.fields["phase"]
-
-
-def frames(run_dir: Path) -> Iterator[Frame]:
-    """The frames of a run directory in time order (read from its .pvd index)."""
-    run_dir = Path(run_dir)
-    pvd = next(run_dir.glob("*.pvd"))
-    for t, name in re.findall(r'timestep="([^"]+)"[^>]*file="([^"]+)"', pvd.read_text()):
-        mesh = meshio.read(run_dir / name)
-        yield Frame(float(t), np.asarray(mesh.points), dict(mesh.point_data))
-
-
-def diagnostics(run_dir: Path) -> dict[str, np.ndarray]:
-    """diagnostics.csv as columns."""
-    with open(Path(run_dir) / "diagnostics.csv") as f:
-        rows = list(csv.DictReader(f))
-    return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
-
-
-def run_info(run_dir: Path) -> dict:
-    """run.json of a run directory."""
-    return json.loads((Path(run_dir) / "run.json").read_text())
 
 
 def write_csv(path: Path, columns: dict[str, np.ndarray], header: str = "") -> None:

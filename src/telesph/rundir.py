@@ -1,0 +1,57 @@
+"""Reading a run directory back: its frames, diagnostics, run.json and scene.
+
+What a figure or a sweep metric reads comes from here, so what it reports is
+what ParaView shows when the same frames are opened.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import re
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+
+@dataclass
+class Frame:
+    """One frame of a run directory: time (s), points (n, 3) m, point fields by name."""
+
+    t: float
+    points: np.ndarray
+    fields: dict
+
+    @property
+    def phase(self) -> np.ndarray:
+        """Phase per point: 0 fluid, -1 wall, k > 0 body k."""
+        return self.fields["phase"]
+
+
+def frames(run_dir: Path) -> Iterator[Frame]:
+    """The frames of a run directory in time order (read from its .pvd index)."""
+    import meshio
+
+    run_dir = Path(run_dir)
+    pvds = sorted(run_dir.glob("*.pvd"))
+    if not pvds:
+        return
+    for t, name in re.findall(r'timestep="([^"]+)"[^>]*file="([^"]+)"', pvds[0].read_text()):
+        mesh = meshio.read(run_dir / name)
+        yield Frame(float(t), np.asarray(mesh.points), dict(mesh.point_data))
+
+
+def diagnostics(run_dir: Path) -> dict[str, np.ndarray]:
+    """diagnostics.csv as float columns by name (empty arrays when it has no rows)."""
+    with open(Path(run_dir) / "diagnostics.csv") as f:
+        reader = csv.DictReader(f)
+        rows = list(reader)
+        names = reader.fieldnames or []
+    return {k: np.array([float(r[k]) for r in rows]) for k in names}
+
+
+def run_info(run_dir: Path) -> dict:
+    """run.json of a run directory."""
+    return json.loads((Path(run_dir) / "run.json").read_text())
