@@ -19,6 +19,7 @@ import logging
 import shutil
 import signal
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -245,7 +246,10 @@ class Run:
             if out_cfg.frame_interval > 0:
                 self._frame()
                 self.next_frame = out_cfg.frame_interval
-        previous = signal.signal(signal.SIGINT, self._on_sigint)
+        # Ctrl-C checkpoints between steps; Python takes signals in the main thread only
+        # (a run in a worker thread, e.g. a Dask task, is stopped by its scheduler instead).
+        main = threading.current_thread() is threading.main_thread()
+        previous = signal.signal(signal.SIGINT, self._on_sigint) if main else None
         progress = _Progress(self, quiet=self.quiet)
         start = time.perf_counter()
         last_ckpt = start
@@ -276,7 +280,8 @@ class Run:
             self._checkpoint("last_good.npz")
             self._frame("last_good.vtu")
         finally:
-            signal.signal(signal.SIGINT, previous)
+            if main:
+                signal.signal(signal.SIGINT, previous)
             progress.close()
         wall = time.perf_counter() - start
         if status == "completed":
