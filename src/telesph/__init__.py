@@ -6,11 +6,12 @@ from .particles import PHASE_FLUID, PHASE_WALL, Particles
 from .scene import Domain, FluidBlock, Material, Scene, SceneError, Solver, Walls
 from .simulation import Simulation
 from .stages import Divergence
+from .sweep import expand_grid, read_table, run_sweep
 
 __version__ = "0.1.0"
 
 __all__ = [
     "Divergence", "Domain", "FluidBlock", "Material", "PHASE_FLUID", "PHASE_WALL", "Particles",
     "Scene", "SceneError", "Simulation", "Solver", "Walls", "get_threads", "set_serial",
-    "set_threads", "__version__",
+    "set_threads", "expand_grid", "read_table", "run_sweep", "__version__",
 ]

@@ -3,6 +3,8 @@
     telesph run SCENE [--out DIR] [--set KEY=VALUE ...] [--t-end T | --steps N] [--resume]
     telesph plan SCENE [--set KEY=VALUE ...]
     telesph show SCENE [--set KEY=VALUE ...]     the resolved scene as TOML
+    telesph sweep SCENE --grid KEY=V1,V2 [--grid ...] [--zip] [--repeat N] [--workers N]
+                  [--threads N] [--dask ADDRESS] [--set ...] [--t-end T | --steps N] [--out DIR]
     telesph scenes
 
 SCENE is a built-in scene name or a path to a TOML scene file. A user's
@@ -76,6 +78,37 @@ def cmd_run(args) -> int:
     return 0
 
 
+def cmd_sweep(args) -> int:
+    from .sweep import parse_grid, run_sweep
+
+    if args.steps is not None and args.t_end is not None:
+        raise SceneError("--steps", args.steps, "give --steps or --t-end, not both")
+    if args.t_end is not None and not args.t_end > 0:
+        raise SceneError("--t-end", args.t_end, "a time > 0 (s)")
+    if args.steps is not None and args.steps < 1:
+        raise SceneError("--steps", args.steps, "an integer >= 1")
+    grid = parse_grid(args.grid or ())
+    out = Path(args.out) if args.out else Path("sweeps") / Path(args.scene).stem
+    res = run_sweep(args.scene, grid, out, sets=tuple(args.set or ()), zipped=args.zip,
+                    repeat=args.repeat, workers=args.workers, threads=args.threads,
+                    dask=args.dask, steps=args.steps, t_end=args.t_end,
+                    metrics=args.metric or None, progress=not args.quiet)
+    counts: dict[str, int] = {}
+    for r in res.rows:
+        counts[r["status"]] = counts.get(r["status"], 0) + 1
+    print(f"sweep of {args.scene}: {len(res.rows)} runs (" + ", ".join(
+        f"{n} {s}" for s, n in sorted(counts.items())) + f"); table {res.table}"
+        + (f", plot {res.plot}" if res.plot else ""))
+    for r in res.failed:
+        print(f"  {r['variant']}: {r['status']}: {str(r['error']).splitlines()[0]}",
+              file=sys.stderr)
+    if res.interrupted:
+        print("telesph: sweep interrupted; run the same command again to resume it",
+              file=sys.stderr)
+        return 130
+    return 0
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="telesph", description="SPH fluids and telescopic bodies")
     sub = p.add_subparsers(dest="command", required=True)
@@ -100,6 +133,28 @@ def parser() -> argparse.ArgumentParser:
     q = sub.add_parser("show", help="print the resolved scene as TOML")
     scene_args(q)
     q.set_defaults(func=cmd_show)
+    q = sub.add_parser("sweep", help="run a scene over a grid of overrides into one table")
+    scene_args(q)
+    q.add_argument("--grid", action="append", metavar="KEY=V1,V2,...",
+                   help="a scene key and the values to sweep (repeatable; commas inside [] "
+                   "or quotes do not split)")
+    q.add_argument("--zip", action="store_true",
+                   help="pair the grids' values element-wise instead of their product")
+    q.add_argument("--repeat", type=int, default=1, help="runs of each variant (default 1)")
+    q.add_argument("--workers", type=int, help="parallel runs (default: the cores, at most "
+                   "one per variant)")
+    q.add_argument("--threads", type=int, help="numba threads per run (default: the cores "
+                   "divided by the workers; 1 with --dask)")
+    q.add_argument("--dask", metavar="ADDRESS", help="submit the runs to this dask.distributed "
+                   "scheduler (tcp://host:port) instead of the local pool")
+    q.add_argument("--metric", action="append", metavar="NAME",
+                   help="a metric to gather (repeatable; default all: leaks, body_height, "
+                   "energy, density_error, cost)")
+    q.add_argument("--out", help="sweep directory (default sweeps/SCENE)")
+    q.add_argument("--t-end", type=float, help="end time of every run (s)")
+    q.add_argument("--steps", type=int, help="steps of every run")
+    q.add_argument("--quiet", action="store_true", help="no progress bar")
+    q.set_defaults(func=cmd_sweep)
     sub.add_parser("scenes", help="list the built-in scenes").set_defaults(func=cmd_scenes)
     return p
 
