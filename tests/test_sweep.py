@@ -104,6 +104,10 @@ def test_expand_grid_product_zip_and_repeat():
         expand_grid(grid, zipped=True)
     with pytest.raises(SceneError, match="given twice"):
         expand_grid({"a": [1, 1]})
+    # zipped, a key may repeat a value, but not a whole variant
+    assert len(expand_grid({"a": [1, 1], "b": [2, 3]}, zipped=True)) == 2
+    with pytest.raises(SceneError, match="variant is given twice: a=1, b=2"):
+        expand_grid({"a": [1, 1], "b": [2, 2]}, zipped=True)
     with pytest.raises(SceneError, match="at least one"):
         expand_grid({})
 
@@ -137,6 +141,9 @@ def test_diverged_variant_is_recorded_and_the_rest_finish(swept):
             assert r["status"] == "completed" and r["error"] is None
             assert r["t_reached"] == pytest.approx(0.1)
             assert r["steps"] == pytest.approx(250)
+    # nothing non-finite was left behind: a diverged run keeps its last good state
+    assert all(r["finite_state"] == 1.0 for r in rows.values())
+    assert all(r["finite_diagnostics"] == 1.0 for r in rows.values())
     # the runs are real: viscosity slows the falling column down
     ke = {r["material.viscosity"]: r["kinetic_final"] for r in rows.values()
           if r["status"] == "completed"}

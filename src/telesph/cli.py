@@ -23,6 +23,7 @@ from pathlib import Path
 
 from . import scenefile
 from .scene import SceneError
+from .sweep_metrics import METRICS
 
 
 def _load(args):
@@ -148,8 +149,8 @@ def parser() -> argparse.ArgumentParser:
     q.add_argument("--dask", metavar="ADDRESS", help="submit the runs to this dask.distributed "
                    "scheduler (tcp://host:port) instead of the local pool")
     q.add_argument("--metric", action="append", metavar="NAME",
-                   help="a metric to gather (repeatable; default all: leaks, body_height, "
-                   "energy, density_error, cost)")
+                   help="a metric to gather (repeatable; default all: " + ", ".join(METRICS)
+                   + ")")
     q.add_argument("--out", help="sweep directory (default sweeps/SCENE)")
     q.add_argument("--t-end", type=float, help="end time of every run (s)")
     q.add_argument("--steps", type=int, help="steps of every run")

@@ -160,7 +160,7 @@ def expand_grid(grid: Mapping[str, Sequence], zipped: bool = False, repeat: int 
     for k, col in zip(keys, columns, strict=True):
         if not col:
             raise SceneError("--grid", k, "no values to sweep")
-        if len(set(col)) != len(col):
+        if not zipped and len(set(col)) != len(col):
             raise SceneError("--grid", k, f"a value is given twice: {', '.join(col)}")
     if zipped:
         sizes = {k: len(c) for k, c in zip(keys, columns, strict=True)}
@@ -169,6 +169,10 @@ def expand_grid(grid: Mapping[str, Sequence], zipped: bool = False, repeat: int 
                              "to pair them: " + ", ".join(f"{k} has {n}"
                                                           for k, n in sizes.items()))
         combos = list(zip(*columns, strict=True))
+        twice = [c for i, c in enumerate(combos) if c in combos[:i]]
+        if twice:
+            raise SceneError("--zip", MISSING, "a variant is given twice: " + ", ".join(
+                f"{k}={v}" for k, v in zip(keys, twice[0], strict=True)))
     else:
         combos = [()]
         for col in columns:
@@ -521,7 +525,8 @@ def run_sweep(scene: str, grid: Mapping[str, Sequence], out: Path | str, *,
     def on_row(row: dict) -> None:
         rows[row["variant"]] = row
         bar.update(1)
-        bar.set_postfix_str(f"{row['variant']}: {row['status']}")
+        name = row["variant"] if len(row["variant"]) <= 40 else row["variant"][:37] + "..."
+        bar.set_postfix_str(f"{name}: {row['status']}")
         _write_outputs(out, scene, sets, grid, zipped, repeat, fns, steps, t_end, dask,
                        workers, threads, tasks, rows, keys)
 

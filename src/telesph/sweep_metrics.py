@@ -150,6 +150,22 @@ def cost(run: RunData) -> dict[str, float]:
             "t_reached": float(i.get("t", math.nan))}
 
 
+def state(run: RunData) -> dict[str, float]:
+    """Whether the run left a finite state (1) or not (0): every diagnostics row, and the
+    positions and velocities of its newest checkpoint (``last_good.npz`` after a divergence)."""
+    diag_ok = all(np.isfinite(col).all() for col in run.diag.values())
+    ckpt = run.path / "checkpoints"
+    newest = sorted(ckpt.glob("step_*.npz"))
+    if run.info.get("status") == "diverged" and (ckpt / "last_good.npz").exists():
+        newest = [ckpt / "last_good.npz"]
+    state_ok = math.nan
+    if newest:
+        with np.load(newest[-1]) as data:
+            state_ok = float(np.isfinite(data["particles/x"]).all()
+                             and np.isfinite(data["particles/v"]).all())
+    return {"finite_diagnostics": float(diag_ok), "finite_state": state_ok}
+
+
 Metric = Callable[[RunData], dict[str, float]]
 
 METRICS: dict[str, Metric] = {
@@ -158,4 +174,5 @@ METRICS: dict[str, Metric] = {
     "energy": energy,
     "density_error": density_error,
     "cost": cost,
+    "state": state,
 }
