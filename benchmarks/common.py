@@ -128,3 +128,12 @@ def write_json(path: Path, data: dict) -> Path:
             f.flush()
             os.fsync(f.fileno())
     return Path(path)
+
+
+def footer(fig, data: dict) -> None:
+    """A grey line at the bottom of a figure: CPU, cores, commit (and QUICK) of ``data``."""
+    mach = data["machine"]
+    commit = (data["commit"] or "none")[:12] + ("-dirty" if str(data["commit"]).endswith(
+        "-dirty") else "")
+    fig.text(0.01, 0.01, f"{mach['cpu_model']}, {mach['cpu_usable']} cores; commit {commit}"
+             + ("; QUICK" if data["quick"] else ""), fontsize=7, color="0.4")

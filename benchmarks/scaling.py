@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .common import metadata, source_fingerprint, write_json
+from .common import footer, metadata, source_fingerprint, write_json
 from .throughput import DT_SAFETY, geometry, probe_scene, run_worker
 
 TARGETS_FULL = (10_000, 30_000, 100_000, 300_000, 1_000_000)
@@ -154,14 +154,6 @@ def run_memory(out: Path, quick: bool) -> dict:
     return data
 
 
-def _footer(fig, data: dict) -> None:
-    mach = data["machine"]
-    commit = (data["commit"] or "none")[:12] + ("-dirty" if str(data["commit"]).endswith(
-        "-dirty") else "")
-    fig.text(0.01, 0.01, f"{mach['cpu_model']}, {mach['cpu_usable']} cores; commit {commit}"
-             + ("; QUICK" if data["quick"] else ""), fontsize=7, color="0.4")
-
-
 def _plot_scaling(path: Path, data: dict) -> None:
     import matplotlib
 
@@ -187,7 +179,7 @@ def _plot_scaling(path: Path, data: dict) -> None:
            title="3D dam break, clamp walls: cost per step")
     ax.legend(fontsize=8)
     fig.tight_layout(rect=(0, 0.04, 1, 1))
-    _footer(fig, data)
+    footer(fig, data)
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
@@ -213,6 +205,6 @@ def _plot_memory(path: Path, data: dict) -> None:
     ax.set_ylim(bottom=0)
     ax.legend(fontsize=8)
     fig.tight_layout(rect=(0, 0.04, 1, 1))
-    _footer(fig, data)
+    footer(fig, data)
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -1,0 +1,479 @@
+"""Speed-accuracy trade-off: error against wall time over the knobs users turn.
+
+Three problems, each measured by its validation case's own function (no new
+physics here):
+
+- ``hydrostatic``: :func:`validation.hydrostatic.settle`, the 2D column
+  (1 m deep, 1 m wide), relative L2 error of the time-averaged pressure
+  against rho0 g (H - z) below the surface layer;
+- ``archimedes``: :func:`validation.archimedes.floating_draft`, the free 2D
+  box of specific gravity 0.5 (2 bh x bh, paper units), error
+  |draft / (0.5 bh) - 1| of the draft averaged over the case's window;
+- ``damped_spring``: :func:`validation.damped_spring.simulate` and
+  :func:`~validation.damped_spring.energy_error`, one mass on a spring-damper
+  (zeta = 0.1, 5 periods), error max |E - E_exact| / E0.
+
+Knobs, one at a time around a centre (every other key at the centre's value):
+the validation case's own setup where it has one (``validated``: the
+column's boundary particles, Tait EOS, consistent force, cubic spline at
+2 l; the box's tank with volume summation), else the shipped default.
+resolution (the column's spacing; the box height in fluid spacings, the tank
+growing with it; none for the spring, which has no spatial resolution),
+``solver.cfl`` (for the spring, whose case steps a fixed dt, the dt is the
+solver's own CFL estimate at rest for that factor), ``solver.support_ratio``,
+``material.eos`` and ``solver.precision`` (kernel support and EOS do not act
+on the fluid-less spring, so it sweeps cfl and precision only). Plus the
+presets ``default`` (the scene schema's shipped defaults) and ``paper`` (the
+paper's choices, :data:`PAPER`), marked on the plot with ``validated``.
+Every point runs at one thread (``solver.threads = 1``).
+
+How the keys reach the scenes: the validation functions build their scenes
+inside and take only some of these keys as arguments, so while a point runs
+the study swaps the ``Simulation`` their module uses for a subclass that
+applies the point's keys to the scene (through ``--set``'s own parsing and
+validation) and times its steps. Wall time is the sum of
+``time.perf_counter`` around every ``Simulation.step`` of the point
+(stepping only: scene set-up and the cases' measurements between steps are
+left out), after a warm-up of each code path (problem, precision, EOS,
+kernel, pressure force, walls) in this process, so no point pays for numba's
+compilation or cache loading. A point that diverges (``telesph.Divergence``)
+or passes the wall-time cap is kept with its status and no error.
+
+The Pareto front of a problem: the points that no other point beats in both
+error and wall time. Writes ``tradeoff.json`` and ``tradeoff.png`` (one panel
+per problem, error against wall time, log-log). ``--quick``: tiny sizes,
+short runs, one value per knob besides the default: a smoke test.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from telesph import Divergence, Simulation
+from telesph.scene import Material, Solver, Walls
+from telesph.scenefile import apply_set, to_dict, validate
+from validation import archimedes, damped_spring, hydrostatic
+
+from .common import footer, metadata, source_fingerprint, system_busy_cpu_s, write_json
+
+KNOBS = ("resolution", "cfl", "support_ratio", "eos", "precision")
+KNOB_KEYS = {"cfl": "solver.cfl", "support_ratio": "solver.support_ratio",
+             "eos": "material.eos", "precision": "solver.precision"}
+PRESET_KEYS = ("solver.kernel", "solver.support_ratio", "solver.pressure_force",
+               "solver.density", "material.eos", "walls.model", "solver.cfl",
+               "solver.precision")
+_SECTIONS = {"solver": Solver(), "material": Material(), "walls": Walls()}
+# The shipped defaults: whatever the scene schema gives a key nobody set.
+DEFAULT = {k: getattr(_SECTIONS[k.split(".")[0]], k.split(".")[1]) for k in PRESET_KEYS}
+# The paper's choices (../shared/METHOD.md); the paper gives no time step and no precision.
+PAPER = {"solver.kernel": "muller", "solver.support_ratio": 1.5,
+         "solver.pressure_force": "paper", "solver.density": "mass",
+         "material.eos": "linear", "walls.model": "clamp"}
+PAPER_SOURCES = {
+    "solver.kernel": "poly6 / spiky / viscosity Laplacian (Mueller 2003), METHOD.md 1-2",
+    "solver.support_ratio": "r_e = 1.5 l_avr, METHOD.md 2",
+    "solver.pressure_force": "Eq. (5), half the pressure gradient, METHOD.md 2",
+    "solver.density": "mass summation, Eq. (3), METHOD.md 7.2",
+    "material.eos": "linear p = k_press (rho - rho0), Eq. (4), METHOD.md 2",
+    "walls.model": "put back on the wall, v = 0 (3.1.2), METHOD.md 2; only where the case "
+                   "has walls",
+    "solver.cfl": "not given by the paper (METHOD.md 7.8): the default",
+    "solver.precision": "not given by the paper: the default",
+}
+# The validation cases' own setups (validation/hydrostatic.py TARGET, validation/archimedes.py
+# tank + volume summation, its better density formulation): the centres of the knob sweeps.
+VALIDATED_COLUMN = {"walls.model": "particles", "material.eos": "tait",
+                    "solver.pressure_force": "consistent", "solver.kernel": "cubic_spline",
+                    "solver.support_ratio": 2.0}
+VALIDATED_BOX = {"walls.model": "particles", "solver.kernel": "cubic_spline",
+                 "solver.support_ratio": 2.0, "solver.density": "volume"}
+THREADS = 1
+COLOURS = {"resolution": "C0", "cfl": "C1", "support_ratio": "C2", "eos": "C3",
+           "precision": "C4"}
+
+
+class _Stop(Exception):
+    """Raised from inside a step to end a run early (warm-up done, wall-time cap)."""
+
+
+@dataclass
+class _Recorder:
+    """The scene keys of the point being run and the Simulations it made."""
+
+    sets: dict
+    wall_cap_s: float = math.inf
+    step_cap: int | None = None
+    sims: list = field(default_factory=list)
+
+    @property
+    def seconds(self) -> float:
+        return sum(s.step_seconds for s in self.sims)
+
+    def check(self, sim) -> None:
+        if self.step_cap is not None and sim.step_count >= self.step_cap:
+            raise _Stop("warm-up done")
+        if self.seconds > self.wall_cap_s:
+            raise _Stop(f"passed the wall-time cap of {self.wall_cap_s:g} s")
+
+
+def apply_keys(scene, sets: dict) -> None:
+    """Set ``sets`` (``{"solver.cfl": 0.2, ...}``) on ``scene`` as ``--set`` would, in place."""
+    raw = to_dict(scene, resolve=False)
+    for key, value in sets.items():
+        if key.split(".")[0] not in _SECTIONS:
+            raise ValueError(f"{key}: only solver, material and walls keys are swept")
+        apply_set(raw, f"{key}={value}")
+    checked = validate(raw)
+    for name in _SECTIONS:
+        setattr(scene, name, getattr(checked, name))
+
+
+@contextlib.contextmanager
+def _instrumented(module, rec: _Recorder) -> Iterator[None]:
+    """While inside, ``module.Simulation`` applies ``rec.sets`` and times every step."""
+
+    class Timed(Simulation):
+        def __init__(self, scene):
+            apply_keys(scene, rec.sets)
+            super().__init__(scene)
+            self.step_seconds = 0.0
+            rec.sims.append(self)
+
+        def step(self) -> float:
+            t0 = time.perf_counter()
+            try:
+                return super().step()
+            finally:
+                self.step_seconds += time.perf_counter() - t0
+                rec.check(self)
+
+    original = module.Simulation
+    module.Simulation = Timed
+    try:
+        yield
+    finally:
+        module.Simulation = original
+
+
+# -- the three problems ------------------------------------------------------
+
+def _hydrostatic(sets: dict, resolution: float, quick: bool) -> dict:
+    r = hydrostatic.settle(2, sets["walls.model"], sets["material.eos"],
+                           sets["solver.pressure_force"], sets["solver.kernel"],
+                           sets["solver.support_ratio"], resolution, 0.75 if quick else 3.0)
+    return {"error": r["l2_error"],
+            "detail": {k: r[k] for k in ("H", "l2_error_interior", "slope_over_rho0_g",
+                                         "ke_over_mgH", "mean_density_error")}}
+
+
+def _archimedes(sets: dict, resolution: float, quick: bool) -> dict:
+    r = archimedes.floating_draft(sets["solver.density"], quick, bh=resolution)
+    return {"error": abs(r["ratio"] - 1.0),
+            "detail": {"draft_ratio": r["ratio"], "tilt_deg": r["tilt_deg"]}}
+
+
+SPRING_ZETA, SPRING_PERIODS = 0.1, 5
+
+
+def spring_steps_per_period(sets: dict) -> dict:
+    """Steps per period of the spring at the solver's CFL estimate for ``sets``."""
+    probe = damped_spring.simulate(1, SPRING_ZETA, 0, 200)  # period and damper only
+    scene = damped_spring.chain_scene(1, probe["d"], probe["period"] / 200, "upwind")
+    apply_keys(scene, {k: v for k, v in sets.items() if k != "walls.model"})
+    # the estimate at the oscillator's peak speed and acceleration, so dt never passes it
+    omega = 2 * math.pi / probe["period"]
+    amp = damped_spring.AMP * damped_spring.LB
+    limits = Simulation(scene).dt_limits(omega * amp, omega**2 * amp)
+    steps = max(1, math.ceil(probe["period"] / limits["dt"]))  # dt <= the estimate
+    return {"steps_per_period": steps, "dt_s": probe["period"] / steps,
+            "cfl_estimate_s": limits["dt"],
+            "limited_by": min((v, n) for n, v in limits.items() if n != "dt")[1]}
+
+
+def _spring(sets: dict, resolution: float | None, quick: bool) -> dict:
+    plan = spring_steps_per_period(sets)
+    r = damped_spring.simulate(1, SPRING_ZETA, SPRING_PERIODS, plan["steps_per_period"])
+    return {"error": damped_spring.energy_error(r), "detail": plan}
+
+
+@dataclass
+class Problem:
+    """One problem: how to run it, what its knobs sweep (full, quick)."""
+
+    name: str
+    module: object
+    measure: Callable[[dict, float | None, bool], dict]
+    error_metric: str
+    short: str  # the error's name on the plot
+    resolution_meaning: str | None
+    resolution: tuple  # (full default, full others, quick default, quick others)
+    values: dict  # knob -> (full values, quick values), the default excluded
+    has_walls: bool
+    warm_resolution: float | None  # the coarsest: the warm-up runs it for a few steps
+    not_applicable: dict = field(default_factory=dict)
+    # the validation case's own setup, the centre of the knob sweeps (None: the default)
+    validated: dict | None = None
+
+    def default_resolution(self, quick: bool):
+        return self.resolution[2 if quick else 0]
+
+    def sweep(self, knob: str, quick: bool) -> tuple:
+        if knob == "resolution":
+            return self.resolution[3 if quick else 1]
+        return self.values[knob][1 if quick else 0]
+
+
+PROBLEMS = (
+    Problem("hydrostatic", hydrostatic, _hydrostatic,
+            "relative L2 pressure error below the surface layer (validation.hydrostatic)",
+            "L2 pressure error",
+            "fluid spacing l (m); 2D column 1 m deep, t_end 3 s (quick 0.75 s)",
+            (0.05, (0.1, 0.025, 0.0125), 0.1, (0.2,)),
+            {"cfl": ((0.1, 0.2, 0.8, 1.0), (0.8,)),
+             "support_ratio": ((1.25, 1.5, 2.5, 3.0), (1.5,)),
+             "eos": (("linear",), ("linear",)), "precision": (("float32",), ("float32",))},
+            has_walls=True, warm_resolution=0.2, validated=VALIDATED_COLUMN),
+    Problem("archimedes", archimedes, _archimedes,
+            "|draft / (0.5 box height) - 1| (validation.archimedes part b)",
+            "|draft / (bh / 2) - 1|",
+            "box height bh in fluid spacings (tank 8 bh x 3 bh deep); 45 s, window 22 s "
+            "(quick 10 s, window 3 s)",
+            (6.0, (4.0, 8.0, 12.0), 3.0, (2.0,)),
+            {"cfl": ((0.1, 0.2, 0.8, 1.0), (0.8,)),
+             "support_ratio": ((1.25, 1.5, 2.5, 3.0), (1.5,)),
+             "eos": (("tait",), ("tait",)), "precision": (("float32",), ("float32",))},
+            has_walls=True, warm_resolution=2.0, validated=VALIDATED_BOX),
+    Problem("damped_spring", damped_spring, _spring,
+            "max |E - E_exact| / E0 over 5 periods, zeta 0.1 (validation.damped_spring)",
+            "max |E - E_exact| / E0",
+            None, (None, (), None, ()),
+            {"cfl": ((0.1, 0.2, 0.8, 1.0), (0.8,)), "precision": (("float32",), ("float32",))},
+            has_walls=False, warm_resolution=None,
+            not_applicable={"resolution": "one mass on one spring: no spatial resolution "
+                                          "(its time resolution is the cfl knob)",
+                            "support_ratio": "no fluid: the kernel support acts on nothing",
+                            "eos": "no fluid: the equation of state acts on nothing"}),
+)
+
+
+# -- running -----------------------------------------------------------------
+
+def _keys(problem: Problem, base: dict, knob: str | None = None, value=None) -> dict:
+    """The scene keys of a point: ``base`` over the defaults, one knob changed, one thread."""
+    sets = {**DEFAULT, **base}
+    if not problem.has_walls:
+        del sets["walls.model"]
+    if knob in KNOB_KEYS:
+        sets[KNOB_KEYS[knob]] = value
+    return {**sets, "solver.threads": THREADS}
+
+
+def _signature(problem: Problem, sets: dict) -> tuple:
+    """What selects compiled code: a new signature needs a warm-up."""
+    return (problem.name, sets["solver.precision"], sets["material.eos"],
+            sets["solver.kernel"], sets["solver.pressure_force"], sets.get("walls.model"),
+            sets["solver.density"])
+
+
+def _run(problem: Problem, sets: dict, resolution, quick: bool, wall_cap_s: float,
+         step_cap: int | None = None) -> tuple[dict, _Recorder, str]:
+    rec = _Recorder(sets, wall_cap_s, step_cap)
+    status = "ok"
+    result: dict = {"error": None, "detail": {}}
+    with _instrumented(problem.module, rec):
+        try:
+            result = problem.measure(sets, resolution, quick)
+        except Divergence as err:
+            status = f"diverged: {err}"
+        except _Stop as err:
+            status = f"stopped: {err}"
+    if status == "ok" and not (result["error"] is not None and math.isfinite(result["error"])):
+        status = "non-finite error"
+        result["error"] = None
+    return result, rec, status
+
+
+def measure_point(problem: Problem, quick: bool, warmed: set, label: dict, sets: dict,
+                  resolution, wall_cap_s: float) -> dict:
+    """Warm up the point's code path if new, then run and time it; one point dict."""
+    sig = _signature(problem, sets)
+    if sig not in warmed:
+        _run(problem, sets, problem.warm_resolution, True, math.inf, step_cap=20)
+        warmed.add(sig)
+    busy0, cpu0, t0 = system_busy_cpu_s(), time.process_time(), time.perf_counter()
+    result, rec, status = _run(problem, sets, resolution, quick, wall_cap_s)
+    elapsed = time.perf_counter() - t0
+    busy1, cpu1 = system_busy_cpu_s(), time.process_time()
+    other = (None if busy0 is None or busy1 is None or elapsed <= 0
+             else max(0.0, (busy1 - busy0 - (cpu1 - cpu0)) / elapsed))
+    main = max(rec.sims, key=lambda s: s.step_count) if rec.sims else None
+    limits = main.dt_limits(main.v_max, main.a_max) if main else {}
+    point = {"problem": problem.name, **label, "resolution": resolution,
+             "set": {k: v for k, v in sets.items()}, "error_metric": problem.error_metric,
+             "error": result["error"], "status": status, "wall_s": rec.seconds,
+             "wall_total_s": elapsed, "other_cores_busy": other,
+             "steps": sum(s.step_count for s in rec.sims),
+             "particles": int(main.particles.n) if main else 0,
+             "fluid_particles": int(main.fluid().sum()) if main else 0,
+             "dt_last_s": main.dt if main else None,
+             "dt_limited_by": (min((v, n) for n, v in limits.items() if n != "dt")[1]
+                               if limits else None),
+             "detail": result["detail"]}
+    err = "-" if point["error"] is None else f"{point['error']:.4g}"
+    print(f"  {problem.name:13s} {point['id']:28s} error {err:>10s}  {point['wall_s']:8.3f} s "
+          f"stepping, {point['steps']:6d} steps, {point['particles']:5d} particles"
+          + ("" if status == "ok" else f"  [{status[:80]}]"), flush=True)
+    return point
+
+
+def pareto_front(points: list[dict]) -> list[int]:
+    """Indices of the points that no other point beats in both error and wall time.
+
+    q dominates p when it is no worse in either and better in one; points
+    without an error (diverged, stopped) take no part. Sorted by wall time.
+    """
+    ok = [i for i, p in enumerate(points) if p["error"] is not None]
+
+    def dominates(q: dict, p: dict) -> bool:
+        return (q["error"] <= p["error"] and q["wall_s"] <= p["wall_s"]
+                and (q["error"] < p["error"] or q["wall_s"] < p["wall_s"]))
+
+    front = [i for i in ok if not any(dominates(points[j], points[i]) for j in ok)]
+    return sorted(front, key=lambda i: (points[i]["wall_s"], points[i]["error"]))
+
+
+def _points(problem: Problem, quick: bool) -> list[tuple[dict, dict, object]]:
+    """(label, scene keys, resolution) of every point of ``problem``, the presets first."""
+    res0 = problem.default_resolution(quick)
+    out = [({"id": "default", "preset": "default", "knob": None, "value": None},
+            _keys(problem, DEFAULT), res0),
+           ({"id": "paper", "preset": "paper", "knob": None, "value": None},
+            _keys(problem, PAPER), res0)]
+    centre = problem.validated or DEFAULT
+    if problem.validated:
+        out.append(({"id": "validated", "preset": "validated", "knob": None, "value": None},
+                    _keys(problem, centre), res0))
+    for knob in KNOBS:
+        if knob in problem.not_applicable:
+            continue
+        for value in problem.sweep(knob, quick):
+            out.append(({"id": f"{knob}={value}", "preset": None, "knob": knob, "value": value},
+                        _keys(problem, centre, knob, value),
+                        value if knob == "resolution" else res0))
+    return out
+
+
+def _knob_table(problem: Problem, quick: bool) -> dict:
+    """Per swept knob: its scene key, its default and the other values swept."""
+    table = {}
+    for knob in KNOBS:
+        if knob not in problem.not_applicable:
+            centre = {**DEFAULT, **(problem.validated or {})}
+            default = (problem.default_resolution(quick) if knob == "resolution"
+                       else centre[KNOB_KEYS[knob]])
+            table[knob] = {"key": KNOB_KEYS.get(knob), "default": default,
+                           "values": list(problem.sweep(knob, quick))}
+    return table
+
+
+def run(out: Path, quick: bool) -> dict:
+    """Sweep every knob of every problem; write ``tradeoff.json`` and ``tradeoff.png``."""
+    src = source_fingerprint()
+    wall_cap_s = 20.0 if quick else 240.0
+    warmed: set = set()
+    points, problems = [], {}
+    t_start = time.perf_counter()
+    for problem in PROBLEMS:
+        first = len(points)
+        for label, sets, resolution in _points(problem, quick):
+            points.append(measure_point(problem, quick, warmed, label, sets, resolution,
+                                        wall_cap_s))
+        own = points[first:]
+        front = pareto_front(own)
+        problems[problem.name] = {
+            "error_metric": problem.error_metric,
+            "error_label": problem.short,
+            "resolution": problem.resolution_meaning,
+            "default_resolution": problem.default_resolution(quick),
+            "knobs": _knob_table(problem, quick),
+            "centre": "validated" if problem.validated else "default",
+            "validated": problem.validated,
+            "not_applicable": problem.not_applicable,
+            "pareto_front": [own[i]["id"] for i in front]}
+        print(f"  {problem.name}: Pareto front {', '.join(own[i]['id'] for i in front)}",
+              flush=True)
+    params = {"knobs": list(KNOBS), "knob_keys": KNOB_KEYS, "default": DEFAULT, "paper": PAPER,
+              "paper_sources": PAPER_SOURCES, "threads": THREADS, "wall_cap_s": wall_cap_s,
+              "spring": {"zeta": SPRING_ZETA, "periods": SPRING_PERIODS},
+              "wall_time": "sum of time.perf_counter around every Simulation.step of the "
+                           "point, after a warm-up of its code path in this process",
+              "study_wall_s": time.perf_counter() - t_start}
+    data = {**metadata("tradeoff", THREADS, params, quick, src),
+            "results": {"problems": problems, "points": points}}
+    write_json(out / "tradeoff.json", data)
+    plot(out / "tradeoff.png", data)
+    return data
+
+
+def plot(path: Path, data: dict) -> None:
+    """One panel per problem: error against stepping wall time, Pareto front, presets."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    res = data["results"]
+    names = list(res["problems"])
+    fig, axes = plt.subplots(1, len(names), figsize=(5.6 * len(names), 4.8), squeeze=False)
+    for ax, name in zip(axes[0], names, strict=True):
+        pts = [p for p in res["points"] if p["problem"] == name]
+        ok = [p for p in pts if p["error"] is not None]
+        floor = min((p["error"] for p in ok if p["error"] > 0), default=1e-12)
+        def y(p, floor=floor):  # a zero error sits at the panel's floor
+            return max(p["error"], 0.5 * floor)
+        for knob in KNOBS:
+            sel = [p for p in ok if p["knob"] == knob]
+            if sel:
+                ax.scatter([p["wall_s"] for p in sel], [y(p) for p in sel], s=28,
+                           color=COLOURS[knob], label=knob, zorder=3)
+                for p in sel:
+                    ax.annotate(f"{p['value']}", (p["wall_s"], y(p)), fontsize=6,
+                                xytext=(3, 3), textcoords="offset points", color=COLOURS[knob])
+        front = [next(p for p in pts if p["id"] == i)
+                 for i in res["problems"][name]["pareto_front"]]
+        if front:  # each front point holds until the next, faster-to-better one
+            xs = [p["wall_s"] for p in front]
+            ys = [y(p) for p in front]
+            ax.plot(xs + [max(p["wall_s"] for p in ok) * 1.3], ys + ys[-1:], "k-", lw=1,
+                    drawstyle="steps-post", label="Pareto front", zorder=2)
+            ax.scatter(xs, ys, s=70, facecolor="none", edgecolor="k", lw=0.8, zorder=2)
+        for preset, marker, offset in (("default", "*", (6, -12)), ("paper", "D", (-30, 8)),
+                                       ("validated", "s", (6, 6))):
+            p = next((q for q in pts if q["preset"] == preset), None)
+            if p is None or p["error"] is None:
+                continue
+            ax.scatter([p["wall_s"]], [y(p)], s=160 if marker == "*" else 70, marker=marker,
+                       facecolor="none" if marker == "D" else "gold", edgecolor="k",
+                       label=preset, zorder=4)
+            ax.annotate(preset, (p["wall_s"], y(p)), fontsize=8, xytext=offset,
+                        textcoords="offset points", weight="bold")
+        failed = [p for p in pts if p["error"] is None]
+        if failed:
+            ax.text(0.02, 0.02, "no error (diverged or stopped): "
+                    + ", ".join(p["id"] for p in failed), transform=ax.transAxes,
+                    fontsize=7, color="C3")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set(xlabel="wall time, stepping (s, 1 thread)",
+               ylabel=f"error: {res['problems'][name]['error_label']}", title=name)
+        ax.legend(fontsize=7, loc="best")
+    fig.tight_layout(rect=(0, 0.04, 1, 1))
+    footer(fig, data)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+

@@ -1,0 +1,58 @@
+"""The speed-accuracy trade-off study runs and its Pareto front is right (no timing assertions)."""
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+PROBLEMS = {"hydrostatic", "archimedes", "damped_spring"}
+KNOBS = {"resolution", "cfl", "support_ratio", "eos", "precision"}
+
+
+def test_tradeoff_quick(tmp_path):
+    env = {**os.environ, "NUMBA_NUM_THREADS": "1"}
+    r = subprocess.run([sys.executable, "-m", "benchmarks", "tradeoff", "--quick", "--out",
+                        str(tmp_path)], cwd=ROOT, capture_output=True, text=True, timeout=600,
+                       env=env)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert (tmp_path / "tradeoff.png").stat().st_size > 0
+    data = json.loads((tmp_path / "tradeoff.json").read_text())
+    assert data["study"] == "tradeoff" and data["threads"] == 1 and data["quick"]
+    assert data["commit"] is None or len(data["commit"]) >= 40
+    assert data["parameters"]["paper"]["solver.pressure_force"] == "paper"
+    res = data["results"]
+    points = res["points"]
+    assert set(res["problems"]) == PROBLEMS == {p["problem"] for p in points}
+    seen = set()
+    for name, prob in res["problems"].items():
+        mine = [p for p in points if p["problem"] == name]
+        # every knob is swept where it acts, and said not to act where it does not
+        assert set(prob["knobs"]) | set(prob["not_applicable"]) == KNOBS
+        assert {p["knob"] for p in mine if p["knob"]} == set(prob["knobs"])
+        presets = {"default", "paper"} | ({"validated"} if prob["validated"] else set())
+        assert {p["preset"] for p in mine if p["preset"]} == presets
+        seen |= set(prob["knobs"])
+        for p in mine:
+            assert p["status"] == "ok", (name, p["id"], p["status"])
+            assert math.isfinite(p["error"]) and p["error"] >= 0, (name, p["id"])
+            assert p["wall_s"] > 0 and p["steps"] > 0 and p["particles"] > 0, (name, p["id"])
+            assert p["set"]["solver.threads"] == 1
+        centre = next(q for q in mine if q["preset"] == prob["centre"])
+        for p in mine:  # one knob away from the centre, the rest at the centre
+            if p["knob"] in ("cfl", "support_ratio", "eos", "precision"):
+                key = prob["knobs"][p["knob"]]["key"]
+                assert p["set"][key] == p["value"]
+                assert {k: v for k, v in p["set"].items() if k != key} == \
+                    {k: v for k, v in centre["set"].items() if k != key}
+        # the front is non-empty, and exactly the points that no other point dominates
+        front = set(prob["pareto_front"])
+        assert front
+        for p in mine:
+            dominated = any(q["error"] <= p["error"] and q["wall_s"] <= p["wall_s"]
+                            and (q["error"] < p["error"] or q["wall_s"] < p["wall_s"])
+                            for q in mine)
+            assert (p["id"] in front) == (not dominated), (name, p["id"])
+    assert seen == KNOBS
