@@ -8,7 +8,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from . import profile, scaling, throughput
+from . import ablation, extremes, profile, scaling, throughput, tradeoff
 
 # name -> ``run(out: Path, quick: bool) -> dict``; add new studies here.
 STUDIES: dict[str, Callable[[Path, bool], dict]] = {
@@ -16,6 +16,9 @@ STUDIES: dict[str, Callable[[Path, bool], dict]] = {
     "scaling": scaling.run_scaling,
     "memory": scaling.run_memory,
     "profile": profile.run,
+    "tradeoff": tradeoff.run,
+    "extremes": extremes.run,
+    "ablation": ablation.run,
 }
 
 DEFAULT_OUT = Path(__file__).resolve().parent / "output"

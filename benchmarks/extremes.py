@@ -1,0 +1,181 @@
+"""Stability at the extremes: does every run end finite, or stop with the divergence error?
+
+Base case: ``benchmarks/scenes/extremes_box.toml`` (a small telescopic box
+dropped into a pool). One key at a time is moved from the base: the spring
+coefficient k over four decades, the damper d and the viscosity from zero to
+very high, the specific gravity from 0.1 to 10, and the peak stretch from 1
+to 5 (a strain actuation that expands the box to that size, ramped over a
+second; nominal, the springs' equilibrium stretch). Every case runs with the
+adaptive dt and with fixed dt = 0.25, 0.5, 1, 2 and 4 times the case's CFL
+estimate at t = 0 (``Simulation.dt_estimate``: sound speed, viscosity, |g|,
+springs and dampers), through :func:`telesph.sweep.run_sweep` (zipped, one
+process per core).
+
+Every run must end one of two ways: completed with a finite state, or
+stopped by the divergence error (which leaves a finite last good state).
+Targets: no run ends otherwise (``silent`` or ``failed``), and the adaptive
+dt completes every case that some fixed dt below the estimate completes.
+Writes ``extremes.json`` (provenance, every run, the targets) and
+``extremes.png`` (the map: cases x dt, coloured by outcome), with the sweep
+folder ``extremes_sweep/`` (``sweep.csv``; run directories not committed).
+``--quick``: three cases, three dt, 0.3 s.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from telesph import scenefile  # noqa: E402
+from telesph.simulation import Simulation  # noqa: E402
+from telesph.sweep import run_sweep  # noqa: E402
+
+from .common import footer, metadata, source_fingerprint, write_json  # noqa: E402
+
+SCENE = Path(__file__).resolve().parent / "scenes" / "extremes_box.toml"
+BASE = {"body[0].k": 1e5, "body[0].d": 500.0, "material.viscosity": 0.1,
+        "body[0].specific_gravity": 0.7, "stretch": 1.0}
+CASES = ([("body[0].k", v) for v in (1e3, 1e4, 1e6, 1e7)]
+         + [("body[0].d", v) for v in (0.0, 5e4)]
+         + [("material.viscosity", v) for v in (0.0, 10.0)]
+         + [("body[0].specific_gravity", v) for v in (0.1, 0.3, 1.0, 3.0, 10.0)]
+         + [("stretch", v) for v in (2.0, 3.0, 5.0)])
+FACTORS = (0.25, 0.5, 1.0, 2.0, 4.0)
+QUICK_CASES = [("stretch", 5.0)]
+QUICK_FACTORS = (0.5, 4.0)
+OUTCOME_COLOURS = {"completed": "#4caf50", "diverged": "#ff9800", "silent": "#d32f2f",
+                   "failed": "#616161"}
+
+
+def case_sets(case: dict) -> list[str]:
+    """The ``--set`` items of a case (stretch s: strain -(s - 1) ramped from 1 s to 2 s)."""
+    sets = [f"{k}={v!r}" for k, v in case.items() if k != "stretch"]
+    sets.append(f"actuation[0].forces=[0.0, 0.0, {-(case['stretch'] - 1.0)!r}]")
+    return sets
+
+
+def cfl_estimate(case: dict) -> float:
+    """The CFL time step of the case at t = 0, s."""
+    return Simulation(scenefile.load(str(SCENE), case_sets(case))).dt_estimate()
+
+
+def label(key: str, value: float) -> str:
+    name = {"body[0].k": "k (N/m)", "body[0].d": "d (N s/m)", "material.viscosity": "nu (m2/s)",
+            "body[0].specific_gravity": "specific gravity", "stretch": "peak stretch"}[key]
+    return f"{name} = {value:g}"
+
+
+def outcome(row: dict) -> str:
+    """completed / diverged (stopped by the error, finite) / silent (non-finite) / failed."""
+    finite = row.get("finite_state") == 1.0 and row.get("finite_diagnostics") == 1.0
+    if row["status"] in ("completed", "diverged"):
+        return row["status"] if finite else "silent"
+    return "failed"
+
+
+def run(out: Path, quick: bool) -> dict:
+    """Run the map; returns the results written to ``extremes.json``."""
+    src = source_fingerprint()
+    cases = [(None, None)] + (QUICK_CASES if quick else CASES)
+    factors = QUICK_FACTORS if quick else FACTORS
+    t_end = 0.3 if quick else None
+    points, grid = [], {k: [] for k in (*BASE, "solver.dt")}
+    for key, value in cases:
+        case = dict(BASE) if key is None else {**BASE, key: value}
+        est = cfl_estimate(case)
+        for factor in (None, *factors):
+            dt = 0.0 if factor is None else factor * est
+            for k in BASE:
+                grid[k].append(case[k])
+            grid["solver.dt"].append(dt)
+            points.append({"case": "base" if key is None else label(key, value),
+                           "key": key, "value": value, "dt_factor": factor,
+                           "dt": dt, "cfl_estimate": est})
+    # "stretch" is not a scene key: turn it into the actuation's forces
+    stretch = grid.pop("stretch")
+    grid["actuation[0].forces"] = [[0.0, 0.0, -(s - 1.0)] for s in stretch]
+    folder = Path(out) / ("extremes_sweep_quick" if quick else "extremes_sweep")
+    if folder.exists():
+        shutil.rmtree(folder)
+    res = run_sweep(str(SCENE), grid, folder, sets=("solver.force_dt=true",), zipped=True,
+                    t_end=t_end, metrics=("cost", "state", "energy"))
+    for p, row in zip(points, res.rows, strict=True):
+        p.update(status=row["status"], outcome=outcome(row), error=row["error"],
+                 t_reached=row.get("t_reached"), steps=row.get("steps"),
+                 wall_s=row.get("wall_s"), variant=row["variant"])
+    targets = check(points)
+    results = {"points": points, "targets": targets}
+    params = {"scene": str(SCENE.relative_to(SCENE.parents[2])), "base": BASE,
+              "dt_factors": list(factors), "t_end": t_end or "scene's (3 s)",
+              "sweep_folder": str(folder)}
+    threads = json.loads((folder / "sweep.json").read_text())["threads_per_run"]
+    data = {**metadata("extremes", threads, params, quick, src), "results": results}
+    write_json(Path(out) / "extremes.json", data)
+    plot(points, factors, Path(out) / "extremes.png", data)
+    for name, t in targets.items():
+        print(f"{name}: {'pass' if t['passed'] else 'FAIL'} ({t['detail']})")
+    return results
+
+
+def check(points: list[dict]) -> dict:
+    """The two targets, with the runs that miss them."""
+    bad = [p for p in points if p["outcome"] in ("silent", "failed")]
+    misses = []
+    for case in dict.fromkeys(p["case"] for p in points):
+        mine = [p for p in points if p["case"] == case]
+        adaptive = next(p for p in mine if p["dt_factor"] is None)
+        below = [p for p in mine if p["dt_factor"] is not None and p["dt_factor"] < 1.0
+                 and p["outcome"] == "completed"]
+        if below and adaptive["outcome"] != "completed":
+            misses.append(case)
+    counts = {o: sum(p["outcome"] == o for p in points) for o in OUTCOME_COLOURS}
+    return {
+        "every_run_finite_or_stopped": {
+            "passed": not bad, "runs": len(points), "outcomes": counts,
+            "detail": f"{len(points)} runs: " + ", ".join(f"{n} {o}" for o, n in counts.items())
+                      + ("" if not bad else "; not allowed: " + "; ".join(
+                          f"{p['case']} dt x{p['dt_factor']}: {p['outcome']}" for p in bad))},
+        "adaptive_completes_what_fixed_below_estimate_completes": {
+            "passed": not misses, "cases_missed": misses,
+            "detail": "every case" if not misses else "missed: " + "; ".join(misses)},
+    }
+
+
+def plot(points: list[dict], factors, path: Path, data: dict) -> None:
+    """The stability map: one row per case, one column per dt, a cell per run."""
+    cases = list(dict.fromkeys(p["case"] for p in points))
+    cols = [None, *factors]
+    fig, ax = plt.subplots(figsize=(2.0 + 1.3 * len(cols), 0.9 + 0.38 * len(cases)))
+    for i, case in enumerate(cases):
+        for j, f in enumerate(cols):
+            p = next(q for q in points if q["case"] == case and q["dt_factor"] == f)
+            ax.add_patch(plt.Rectangle((j, i), 0.95, 0.9, color=OUTCOME_COLOURS[p["outcome"]]))
+            text = ("done" if p["outcome"] == "completed"
+                    else f"stop t={p['t_reached']:.2g}" if p["outcome"] == "diverged"
+                    else p["outcome"])
+            ax.text(j + 0.47, i + 0.45, text, ha="center", va="center", fontsize=7)
+    ax.set_xlim(0, len(cols))
+    ax.set_ylim(len(cases), 0)
+    ax.set_xticks(np.arange(len(cols)) + 0.47,
+                  ["adaptive"] + [f"{f:g} x CFL" for f in factors], fontsize=8)
+    ax.set_yticks(np.arange(len(cases)) + 0.45, cases, fontsize=8)
+    ax.tick_params(length=0)
+    for s in ax.spines.values():
+        s.set_visible(False)
+    handles = [plt.Rectangle((0, 0), 1, 1, color=c) for c in OUTCOME_COLOURS.values()]
+    ax.legend(handles, ["completed, finite", "stopped by the divergence error",
+                        "non-finite, not stopped", "failed otherwise"], fontsize=7,
+              loc="upper left", bbox_to_anchor=(1.0, 1.0))
+    ax.set_title("extremes: outcome of every run (fixed dt as a multiple of the CFL "
+                 "estimate at t = 0)", fontsize=9)
+    fig.tight_layout(rect=(0, 0.05, 1, 1))
+    footer(fig, data)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -1,0 +1,49 @@
+"""The sweep-based studies keep working: the extremes map and the shipped ablation (quick)."""
+
+import csv
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def run_study(name: str, out: Path) -> None:
+    r = subprocess.run([sys.executable, "-m", "benchmarks", name, "--quick", "--out", str(out)],
+                       cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+
+
+def test_extremes_quick_every_run_ends_finite_or_stopped(tmp_path):
+    run_study("extremes", tmp_path)
+    data = json.loads((tmp_path / "extremes.json").read_text())
+    points = data["results"]["points"]
+    assert len(points) == 2 * 3  # (base, stretch 5) x (adaptive, 0.5, 4 x CFL)
+    assert {p["outcome"] for p in points} <= {"completed", "diverged"}
+    for p in points:
+        if p["dt_factor"] is None:
+            assert p["dt"] == 0.0
+        else:
+            assert p["dt"] == p["dt_factor"] * p["cfl_estimate"] > 0
+    targets = data["results"]["targets"]
+    assert all(t["passed"] for t in targets.values()), targets
+    assert (tmp_path / "extremes.png").stat().st_size > 0
+
+
+def test_ablation_quick_table(tmp_path):
+    run_study("ablation", tmp_path)
+    folder = tmp_path / "ablation_membrane_quick"
+    with open(folder / "sweep.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert {(r["body[0].ldens"], r["body[0].layers"]) for r in rows} == {
+        (a, b) for a in ("body_fluid", "off") for b in ("1", "2")}
+    for r in rows:
+        assert r["status"] == "completed"
+        assert float(r["leaked_peak"]) >= float(r["leaked_final"]) >= 0
+        z_min, z_final = float(r["body1_com_z_min"]), float(r["body1_com_z_final"])
+        assert math.isfinite(z_final) and z_min <= z_final
+    table = (folder / "ablation.md").read_text()
+    assert table.count("| body_fluid |") == 2 and table.count("| off |") == 2
+    assert (folder / "sweep.png").stat().st_size > 0
