@@ -1,9 +1,9 @@
 """Plots of a sweep: each metric against each swept key, and the series over time.
 
-``sweep.png``: one row per metric, one column per swept key; in a panel the
-x axis is that key's values (numbers on a numeric axis, anything else as
-categories in grid order) and there is one line per combination of the
-other keys' values; repeats are drawn as their median, runs that did not
+``sweep.png``: one row per metric (those that differ between runs), one
+column per swept key; in a panel the x axis is that key's values (numbers on
+a numeric axis, anything else as categories in grid order) and there is one
+line per combination of the other keys' values; repeats are drawn as their median, runs that did not
 complete as crosses. ``sweep_series.png``: the leaked count and each body's
 centre-of-mass height against time, one line per variant (first repeat).
 """
@@ -20,6 +20,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+MAX_LEGEND = 12  # more series than this are drawn unlabelled
 # Metrics drawn when present and finite somewhere, in this order.
 HEADLINE = ("leaked_peak", "leaked_final", "body1_com_z_final", "body1_com_z_min",
             "energy_final", "max_density_error_peak", "wall_s", "particle_steps_per_s")
@@ -32,14 +33,17 @@ def _numeric(values: list[str]) -> list[float] | None:
         return None
 
 
-def _finite(rows: list[dict], name: str) -> bool:
-    return any(isinstance(r.get(name), float | int) and math.isfinite(r[name]) for r in rows)
+def _varies(rows: list[dict], name: str) -> bool:
+    """Whether the metric is finite somewhere and not the same in every run (else not drawn)."""
+    vals = {r[name] for r in rows
+            if isinstance(r.get(name), float | int) and math.isfinite(r[name])}
+    return len(vals) > 1 or (len(vals) == 1 and len(rows) == 1)
 
 
 def plot_sweep(out: Path, rows: list[dict], keys: list[str],
                metrics: tuple[str, ...] = HEADLINE) -> Path:
     """Draw ``out/sweep.png`` (and ``out/sweep_series.png`` when series exist)."""
-    shown = [m for m in metrics if _finite(rows, m)] or ["wall_s"]
+    shown = [m for m in metrics if _varies(rows, m)] or ["wall_s"]
     values = {k: list(dict.fromkeys(str(r[k]) for r in rows)) for k in keys}
     fig, axes = plt.subplots(len(shown), len(keys), squeeze=False,
                              figsize=(4.2 * len(keys), 2.6 * len(shown)))
@@ -78,7 +82,7 @@ def plot_sweep(out: Path, rows: list[dict], keys: list[str],
             if i == 0 and len(groups) > 1:
                 ax.legend(fontsize=7, title_fontsize=7)
     fig.suptitle(f"sweep of {len(rows)} runs (x: run did not complete)", fontsize=10)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 1 - 0.35 / fig.get_figheight()))
     path = Path(out) / "sweep.png"
     fig.savefig(path, dpi=100)
     plt.close(fig)
@@ -115,7 +119,11 @@ def plot_series(out: Path, rows: list[dict]) -> Path | None:
         ax.set_ylabel({"leaked": "leaked fluid particles",
                        "body1_com_z": "body 1 centre-of-mass height (m)"}[c])
         ax.grid(alpha=0.3)
-    axes[0][0].legend(fontsize=7)
+    if len(series) <= MAX_LEGEND:
+        axes[0][0].legend(fontsize=7)
+    else:
+        axes[0][0].set_title(f"{len(series)} variants (too many to label: see sweep.csv)",
+                             fontsize=8)
     fig.tight_layout()
     path = Path(out) / "sweep_series.png"
     fig.savefig(path, dpi=100)
