@@ -5,7 +5,8 @@ gravity. H is the measured free-surface height (the median over columns of
 the highest particle, plus half a spacing). Reported for each wall model
 (the paper's clamp, boundary particles), each equation of state (linear,
 Tait) and each pressure-force form (the paper's, which needs about twice
-the pressure, and the consistent one), with the cubic spline at h = 2 l,
+the pressure, and the consistent one), with the cubic spline at h = 2.5 l
+in 2D and 2 l in 3D (:data:`RATIO`),
 plus the paper's own preset (poly6/spiky at 1.5 l, clamp walls, linear EOS,
 its force form): the relative L2 pressure error below the surface layer
 (one support radius), the density variation, and whether the column
@@ -13,7 +14,8 @@ settled (kinetic energy under 1e-4 m g H).
 
 Target (checked): boundary particles + Tait + consistent force, error at
 most 3 % and settled, in 2D (at the finest of three spacings, 0.05, 0.025
-and 0.0125 m; the coarser ones are reported in the check's note) and 3D.
+and 0.0125 m; the coarser ones are reported in the check's note) and 3D;
+the target at the other support radius is run for comparison.
 """
 
 from __future__ import annotations
@@ -29,6 +31,13 @@ from .common import Timer, at_most
 NAME = "hydrostatic"
 G = 9.81
 TARGET = ("particles", "tait", "consistent")
+# Support radius of the cubic spline over the spacing, per dimension. In 2D 2.5, not 2.0: at
+# h = 2 l the settled packing keeps a per-particle pressure scatter that does not fall with
+# resolution (L2 error 11.9 / 6.8 / 6.5 % at 0.05 / 0.025 / 0.0125 m), at h = 2.5 l it
+# converges (`python -m benchmarks tradeoff` found it). In 3D 2.5 measured worse at 0.05 m
+# (12.8 % against 9.4 %), so 3D keeps 2.0. The other radius is run for comparison.
+RATIO = {2: 2.5, 3: 2.0}
+OTHER_RATIO = {2: 2.0, 3: 2.5}
 
 
 def surface_height(x: np.ndarray, spacing: float) -> float:
@@ -41,9 +50,10 @@ def surface_height(x: np.ndarray, spacing: float) -> float:
 
 
 def settle(dim: int, walls: str, eos: str, form: str, kernel: str, ratio: float,
-           spacing: float, t_end: float) -> dict:
-    """Run one column to t_end and measure it; returns metrics and the profile."""
-    sc = scenes.hydrostatic(dim=dim, spacing=spacing, walls=walls, kernel=kernel,
+           spacing: float, t_end: float, width: float = 1.0) -> dict:
+    """Run one column (1 m deep, ``width`` m wide) to t_end and measure it; returns metrics
+    and the profile."""
+    sc = scenes.hydrostatic(dim=dim, spacing=spacing, width=width, walls=walls, kernel=kernel,
                             support_ratio=ratio, pressure_force=form, t_end=t_end)
     sc.material.eos = eos
     sim = Simulation(sc)
@@ -73,7 +83,7 @@ def settle(dim: int, walls: str, eos: str, form: str, kernel: str, ratio: float,
     slope = float(-np.polyfit(z[below], p[below], 1)[0] / (rho0 * G))
     mass = float(P["m"][order][fluid].sum())
     return {"dim": dim, "walls": walls, "eos": eos, "form": form, "kernel": kernel,
-            "ratio": ratio, "spacing": spacing, "H": H, "l2_error": err,
+            "ratio": ratio, "spacing": spacing, "width": width, "H": H, "l2_error": err,
             "l2_error_interior": err_inner, "slope_over_rho0_g": slope,
             "density_variation": float((rho[below].max() - rho[below].min()) / rho0),
             "mean_density_error": float(np.mean(np.abs(rho[below] / rho0 - 1))),
@@ -93,26 +103,37 @@ def run(out, quick: bool) -> tuple[list, dict]:
     if quick:
         combos = [TARGET, ("clamp", "linear", "consistent")]
     for walls, eos, form in combos:
-        runs.append(settle(2, walls, eos, form, "cubic_spline", 2.0, spacing2, t_end))
+        runs.append(settle(2, walls, eos, form, "cubic_spline", RATIO[2], spacing2, t_end))
     if not quick:
         runs.append(settle(2, "clamp", "linear", "paper", "muller", 1.5, spacing2, t_end))
     for spacing in finer:
-        runs.append(settle(2, *TARGET, "cubic_spline", 2.0, spacing, t_end))
-    runs.append(settle(3, *TARGET, "cubic_spline", 2.0, spacing3, 1.0 if quick else 3.0))
+        runs.append(settle(2, *TARGET, "cubic_spline", RATIO[2], spacing, t_end))
+    runs.append(settle(3, *TARGET, "cubic_spline", RATIO[3], spacing3, 1.0 if quick else 3.0))
+    if not quick:  # the other support radius, for comparison (not checked)
+        runs.append(settle(2, *TARGET, "cubic_spline", OTHER_RATIO[2], spacing2, t_end))
+        runs.append(settle(3, *TARGET, "cubic_spline", OTHER_RATIO[3], spacing3, t_end))
     checks = []
     checked = {2: min(finer + [spacing2]), 3: spacing3}
     for r in runs:
         if ((r["walls"], r["eos"], r["form"]) == TARGET and r["kernel"] == "cubic_spline"
-                and r["spacing"] == checked[r["dim"]]):
-            params = {k: r[k] for k in ("dim", "spacing", "particles", "steps", "wall_s")}
-            trend = ", ".join(f"{q['spacing']:g} m: {q['l2_error']:.4f}" for q in runs
-                              if q["dim"] == r["dim"] and (q["walls"], q["eos"], q["form"])
-                              == TARGET and q["kernel"] == "cubic_spline")
+                and r["ratio"] == RATIO[r["dim"]] and r["spacing"] == checked[r["dim"]]):
+            params = {k: r[k] for k in ("dim", "spacing", "ratio", "particles", "steps",
+                                        "wall_s")}
+
+            def trend(ratio, dim=r["dim"]):
+                return ", ".join(f"{q['spacing']:g} m: {q['l2_error']:.4f}" for q in runs
+                                 if q["dim"] == dim and (q["walls"], q["eos"], q["form"])
+                                 == TARGET and q["kernel"] == "cubic_spline"
+                                 and q["ratio"] == ratio)
+            ratio, other = RATIO[r["dim"]], OTHER_RATIO[r["dim"]]
+            compare = trend(other)
             checks.append(at_most(NAME, f"{r['dim']}D particles+tait+consistent: L2 pressure "
                                   "error", r["l2_error"], 0.03, params=params,
-                                  note=f"per particle, time-averaged; by spacing: {trend}; "
-                                  f"away from the walls: {r['l2_error_interior']:.4f}; fitted "
-                                  f"dp/dz = {r['slope_over_rho0_g']:.4f} rho0 g"))
+                                  note=f"per particle, time-averaged, cubic spline at h = "
+                                  f"{ratio:g} l; by spacing: {trend(ratio)}"
+                                  + (f" (at h = {other:g} l: {compare})" if compare else "")
+                                  + f"; away from the walls: {r['l2_error_interior']:.4f}; "
+                                  f"fitted dp/dz = {r['slope_over_rho0_g']:.4f} rho0 g"))
             checks.append(at_most(NAME, f"{r['dim']}D particles+tait+consistent: KE / (m g H)",
                                   r["ke_over_mgH"], 1e-4, params=params))
     return checks, {"runs": runs, "particles": sum(r["particles"] for r in runs)}
