@@ -17,7 +17,8 @@ The JSON argument gives ``spacing``, ``width``, ``tank`` (m), ``walls``,
 and prints one JSON object on the last line of stdout. ``particle_steps_per_s``
 is fluid particles x steps / ``timed_s``; ``peak_rss_bytes`` the process's
 peak resident memory at the end (``peak_rss_after_import_bytes`` after the
-imports); ``precision`` (optional in the JSON) picks float64 or float32;
+imports); ``precision`` (optional in the JSON) picks float64 or float32,
+``support_ratio`` (optional) the kernel support h / l (default the scene's);
 ``cpu_s`` is the process CPU time (all threads, s) of the timed steps. Nothing is written to disk.
 """
 
@@ -49,6 +50,30 @@ def peak_rss_bytes() -> int:
     return rss if sys.platform == "darwin" else rss * 1024
 
 
+def neighbour_counts(x_fluid, x_wall, radius: float) -> dict:
+    """Mean neighbours per fluid particle within ``radius`` (m), the particle itself left out.
+
+    ``fluid``: fluid neighbours, ``wall``: wall (boundary) neighbours;
+    ``fluid_max``: the most fluid neighbours any particle has (an interior
+    one). Distances within 1e-6 of ``radius`` count as outside (the kernel is
+    zero there; lattice sites exactly one support apart would otherwise flip
+    with rounding). Computed with a k-d tree on the given positions.
+    """
+    import numpy as np
+    from scipy.spatial import cKDTree
+
+    x_fluid = np.asarray(x_fluid, dtype=float)
+    if len(x_fluid) == 0:
+        return {"fluid": 0.0, "wall": 0.0, "fluid_max": 0, "radius_m": radius}
+    r = radius * (1.0 - 1e-6)
+    own = cKDTree(x_fluid).query_ball_point(x_fluid, r, return_length=True) - 1
+    x_wall = np.asarray(x_wall, dtype=float).reshape(-1, x_fluid.shape[1])
+    wall = (cKDTree(x_wall).query_ball_point(x_fluid, r, return_length=True)
+            if len(x_wall) else np.zeros(len(x_fluid)))
+    return {"fluid": float(own.mean()), "wall": float(np.mean(wall)),
+            "fluid_max": int(own.max()), "radius_m": radius}
+
+
 def measure(cfg: dict) -> dict:
     """Run the measurement described by ``cfg``; returns the result dict (units in names)."""
     t0 = time.perf_counter()
@@ -66,7 +91,9 @@ def measure(cfg: dict) -> dict:
         scene = scenes.dam_break(dim=3, spacing=cfg["spacing"], width=cfg["width"],
                                  tank=cfg["tank"], walls=cfg["walls"], dt=cfg["dt"],
                                  threads=cfg["threads"],
-                                 precision=cfg.get("precision", "float64"))
+                                 precision=cfg.get("precision", "float64"),
+                                 **({"support_ratio": cfg["support_ratio"]}
+                                    if cfg.get("support_ratio") else {}))
         sim = Simulation(scene)
         setup_s = time.perf_counter() - t0
 
@@ -86,6 +113,9 @@ def measure(cfg: dict) -> dict:
         cpu_s = time.process_time() - cpu0
 
     fluid = sim.particles.count(PHASE_FLUID)
+    phase = sim.particles["phase"][:sim.particles.n]
+    x = sim.particles.x[:sim.particles.n]
+    support = scene.solver.support_ratio * cfg["spacing"]
     try:
         layer = numba.threading_layer()
     except ValueError:  # no parallel kernel ran
@@ -114,6 +144,13 @@ def measure(cfg: dict) -> dict:
         "sim_time_s": sim.t,
         "v_max_m_per_s": sim.v_max,
         "precision": scene.solver.precision,
+        "kernel": scene.solver.kernel,
+        "support_ratio": scene.solver.support_ratio,
+        "support_radius_m": support,
+        "neighbours_per_fluid_particle": neighbour_counts(x[phase == PHASE_FLUID],
+                                                          x[phase == PHASE_WALL], support),
+        "sound_speed_m_per_s": sim.k.sound_speed,
+        "viscosity_m2_per_s": sim.k.nu,
         "peak_rss_after_import_bytes": rss_import,
         "peak_rss_bytes": peak_rss_bytes(),
         "warnings": [str(w.message) for w in caught],
