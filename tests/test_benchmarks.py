@@ -1,5 +1,6 @@
 """The benchmark studies keep working (quick smoke runs; no timing assertions)."""
 
+import copy
 import json
 import subprocess
 import sys
@@ -16,10 +17,65 @@ def test_throughput_quick(tmp_path):
     assert data["commit"] is None or len(data["commit"]) >= 40
     assert data["machine"]["cpu_count"] >= 1
     assert (tmp_path / "throughput.png").stat().st_size > 0
-    configs = data["results"]["configs"]
-    assert {c["walls"] for c in configs} == {"clamp", "particles"}
-    for c in configs:
+    res = data["results"]
+    configs = res["configs"]
+    telesph = [c for c in configs if c["code"] == "telesph"]
+    assert {c["walls"] for c in telesph} == {"clamp", "particles"}
+    for c in telesph:
+        assert c["status"] == "measured"
         assert c["fluid_particles"] > 1000 and c["median_particle_steps_per_s"] > 0
+    # the reference codes are present whether installed or not: measured, or marked
+    refs = {code: [c for c in configs if c["code"] == code]
+            for code in ("pySPlisHSPlasH", "PySPH")}
+    threads = sorted({c["threads"] for c in telesph})
+    for code, entries in refs.items():
+        assert sorted(c["threads"] for c in entries) == threads, code
+        installed = data["parameters"]["references"][code]["installed"]
+        for c in entries:
+            if installed:
+                assert c["status"] == "measured", (code, c.get("error"))
+                assert c["fluid_particles"] > 1000 and c["median_particle_steps_per_s"] > 0
+            else:
+                assert c["status"] == "not installed"
+                assert c["median_particle_steps_per_s"] is None
+    # every telesph config has a ratio to each reference; the two targets per thread count
+    assert len(res["ratios"]) == len(telesph) * (len(configs) - len(telesph)) // len(threads)
+    assert {(t["reference_code"], t["threads"]) for t in res["targets"]} == {
+        (code, t) for code in refs for t in threads}
+    for t in res["targets"]:
+        assert (t["passed"] is None) == (t["ratio"] is None)
+    assert res["differences"]
+    _check_without_references(data, tmp_path)
+
+
+def _check_without_references(data, tmp_path):
+    """Summary, table and plot of the quick run redone as if no reference code were installed."""
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))
+    from benchmarks import throughput
+
+    fake = copy.deepcopy(data)
+    res = fake["results"]
+    res["configs"] = [c if c["code"] == "telesph" else
+                      {k: c[k] for k in ("name", "code", "walls", "threads",
+                                         "support_in_spacings")}
+                      | {"status": "not installed", "median_particle_steps_per_s": None}
+                      for c in res["configs"]]
+    res["ratios"] = throughput.ratios(res["configs"])
+    assert res["ratios"] and all(r["ratio"] is None for r in res["ratios"])
+    res["targets"] = throughput.targets(res["ratios"], fake["threads"])
+    assert all(t["passed"] is None and t["status"] == "not installed" for t in res["targets"])
+    runs = [r for r in res["runs"] if r.get("role") == "timed"
+            and r["config"].startswith("telesph")]
+    res["setups"] = throughput.setups(res["configs"], runs, fake["parameters"]["probes"],
+                                      {"spacing": fake["parameters"]["spacing_m"],
+                                       "width": fake["parameters"]["width_m"],
+                                       "tank": fake["parameters"]["tank_m"]})
+    assert res["setups"]["PySPH"] == {"status": "not installed"}
+    res["differences"] = throughput.differences(res["setups"], res["configs"])
+    assert "not installed" in throughput.table(fake)
+    throughput.plot(tmp_path / "no_references.png", fake)
+    assert (tmp_path / "no_references.png").stat().st_size > 0
 
 
 def test_scaling_memory_and_profile_quick(tmp_path):
