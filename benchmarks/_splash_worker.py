@@ -8,16 +8,23 @@ it the import segfaults: the wheel's bundled GL libraries clash with the
 system's) and ``OMP_NUM_THREADS``. The JSON argument gives ``spacing``,
 ``width``, ``tank`` (m) of telesph's ``scenes.dam_break(dim=3)``, ``dt`` (s,
 fixed), ``steps`` (timed), ``warmup_steps`` (stepped before the timing
-starts), ``sound_speed`` (m/s) and ``viscosity`` (m^2/s, kinematic).
+starts), ``sound_speed`` (m/s), ``viscosity`` (m^2/s, kinematic) and
+optionally ``wall_gap`` (spacings, below) and ``cells`` (the column's sites
+across, to check the fluid count).
 
 The scene is written as a SPlisHSPlasH JSON file in a temporary folder:
 
 - fluid: one block of the same lattice as telesph's (k x k x 2k sites at
   ``(i + 1/2) l`` from the tank's lower corner), ``particleRadius = l / 2``;
 - walls: a box mesh sampled with Akinci et al. 2012 boundary particles
-  (``boundaryHandlingMethod`` 0). The mesh is telesph's tank grown by l/2 on
-  every side, so the boundary particles lie one spacing l from the nearest
-  fluid particle, as telesph's first wall-particle layer does;
+  (``boundaryHandlingMethod`` 0). The mesh is telesph's tank grown by
+  ``wall_gap`` - 1/2 spacings on every side, so the boundary particles lie
+  ``wall_gap`` l from the nearest fluid sites (telesph's first wall layer
+  lies 1 l from them). The default ``WALL_GAP`` = 1.1 is where the Akinci
+  layer gives the first fluid layer the rest density (fluid sum 850 +
+  boundary 150 kg/m^3 for the cubic spline at support 2 l); at 1 l it adds
+  214, the wall layer starts 6 % overdense and the start-up shock throws
+  fluid up the walls at about 12 m/s within 100 steps;
 - WCSPH (``simulationMethod`` 0), fixed dt (``cflMethod`` 0), its Tait EOS
   p = B ((max(rho, rho0) / rho0)^gamma - 1) with gamma = 1 and B = rho0 c^2:
   telesph's linear p = c^2 (rho - rho0) with negative pressure clamped to 0,
@@ -52,6 +59,7 @@ import time
 
 from benchmarks._throughput_worker import neighbour_counts, peak_rss_bytes
 
+WALL_GAP = 1.1  # boundary particles to the nearest fluid site, in spacings l (see above)
 GAMMA = 1.0  # EOS exponent: 1 makes it telesph's linear p = c^2 (rho - rho0), clamped at 0
 
 
@@ -130,8 +138,9 @@ def measure(cfg: dict) -> dict:
     folder = tempfile.mkdtemp(prefix="telesph-splash-")
     try:
         mesh = os.path.join(folder, "tank.obj")
+        grow = (float(cfg.get("wall_gap", WALL_GAP)) - 0.5) * l  # fluid sits l/2 inside
         with open(mesh, "w", encoding="ascii") as f:
-            f.write(box_obj((-0.5 * l,) * 3, (tank + 0.5 * l, w + 0.5 * l, 2.5 * w + 0.5 * l)))
+            f.write(box_obj((-grow,) * 3, (tank + grow, w + grow, 2.5 * w + grow)))
         scene = scene_dict(cfg, mesh)
         scene.pop("_tank_m")
         scene_file = os.path.join(folder, "dam_break_3d.json")
@@ -202,6 +211,7 @@ def measure(cfg: dict) -> dict:
         "version": _version("pysplishsplash"),
         "method": "WCSPH (simulationMethod 0)",
         "walls": "akinci",
+        "wall_gap_spacings": float(cfg.get("wall_gap", WALL_GAP)),
         "threads_requested": cfg["threads"],
         "threads": int(os.environ.get("OMP_NUM_THREADS", "0")) or os.cpu_count(),
         "omp_num_threads": os.environ.get("OMP_NUM_THREADS"),

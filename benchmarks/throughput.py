@@ -10,7 +10,10 @@ at 1 thread and at all cores:
   kernel support (1.5 l) and at 2 l, the support SPlisHSPlasH has fixed
   (``MATCHED_SUPPORT``);
 - pySPlisHSPlasH's WCSPH on the same lattice in the same tank with Akinci
-  boundary particles (:mod:`benchmarks._splash_worker`);
+  boundary particles, their surface ``SPLASH_WALL_GAP`` spacings from the
+  fluid (0.1 l further out than telesph's first wall layer: there the
+  Akinci layer gives the wall-side fluid its rest density; at 1 l the start
+  is 6 % overdense and shocks) (:mod:`benchmarks._splash_worker`);
 - PySPH's WCSPH scheme on its own ``dam_break_3d`` example, at the spacing
   that gives about the same fluid count, support 2 dx
   (:mod:`benchmarks._pysph_worker`).
@@ -83,6 +86,7 @@ WORKER_TIMEOUT_S = 900.0
 BUSY_CORES = 0.1  # a run during which other processes took more cores than this is busy
 BUSY_RETRIES = 4  # redo a busy run at most this often
 BUSY_PAUSE_S = 10.0  # wait before redoing a busy run, s
+SPLASH_WALL_GAP = 1.1  # pySPlisHSPlasH: Akinci boundary particles to the fluid, spacings
 REF_WARMUP_STEPS = 1  # reference codes: steps before the timing starts (telesph: its first)
 GLDISPATCH = "libGLdispatch.so.0"  # pySPlisHSPlasH's import segfaults without it preloaded
 
@@ -394,9 +398,12 @@ def setups(summaries: list[dict], runs: list[dict], probes: dict, geo: dict) -> 
         elif code == "pySPlisHSPlasH":
             out[code] = {
                 "version": r.get("version"),
-                "geometry": "telesph's column and lattice; tank = telesph's box grown by l/2 "
-                            "on each side (boundary particles on its faces, one spacing from "
-                            "the nearest fluid particle, like telesph's first wall layer)",
+                "geometry": "telesph's column and lattice; tank = telesph's box grown by "
+                            f"{r.get('wall_gap_spacings', SPLASH_WALL_GAP) - 0.5:g} l on each "
+                            "side: its boundary particles lie "
+                            f"{r.get('wall_gap_spacings', SPLASH_WALL_GAP):g} l from the "
+                            "nearest fluid sites (telesph's first wall layer: 1 l), where its "
+                            "Akinci layer gives that fluid layer the rest density",
                 "spacing_m": r.get("spacing_m"),
                 "kernel": r.get("kernel"),
                 "support_in_spacings": r.get("support_in_spacings"),
@@ -640,6 +647,7 @@ def build_configs(geo: dict, probes: dict, mode: dict, thread_counts: list[int],
             "cfg": {"spacing": geo["spacing"], "width": geo["width"], "tank": geo["tank"],
                     "cells": geo["cells"], "dt": dt, "steps": mode["steps"],
                     "warmup_steps": REF_WARMUP_STEPS, "threads": t,
+                    "wall_gap": SPLASH_WALL_GAP,
                     "sound_speed": probes["particles"]["sound_speed_m_per_s"],
                     "viscosity": probes["particles"]["viscosity_m2_per_s"]},
             "env": {"OMP_NUM_THREADS": str(t), **({"LD_PRELOAD": preload} if preload else {})}})
