@@ -531,10 +531,10 @@ def plot(path: Path, data: dict) -> None:
     p = data["parameters"]
     reps = p["repeats"]
     counts = sorted({c["fluid_particles"] for c in configs if c["status"] == "measured"})
-    ax.set_title(f"3D dam break, {'/'.join(str(n) for n in counts)} fluid particles, "
+    fig.suptitle(f"3D dam break, {'/'.join(str(n) for n in counts)} fluid particles, "
                  f"{p['steps']} steps, fixed dt\nmedian of {reps} run{'s' if reps > 1 else ''}"
-                 " in turns (bars: min-max); hatched: telesph at its default support 1.5 l,\n"
-                 "the rest at support 2 l; PySPH: two force evaluations per step", fontsize=9)
+                 " in turns (bars: min-max)\nhatched: telesph at its default support 1.5 l, "
+                 "the rest at 2 l; PySPH: 2 force evaluations per step", fontsize=9)
     mach = data["machine"]
     commit = data["commit"] or "none"
     commit = commit[:12] + ("-dirty" if commit.endswith("-dirty") else "")
