@@ -42,8 +42,8 @@ The parent also measures how much CPU the rest of the machine used during
 each run (``other_cores``, from /proc/stat). Threaded kernels slow down many
 times over when another process holds a core, so a timed run with
 ``other_cores`` > ``BUSY_CORES`` (the cold runs too) is kept in the JSON as
-"discarded" and redone (at most ``BUSY_RETRIES`` times); the table flags
-what stayed busy.
+"discarded" and redone (at most ``BUSY_RETRIES`` times; in quick mode, a
+smoke test, never); the table flags what stayed busy.
 
 Units: seconds (wall clock, ``time.perf_counter``) unless a name says otherwise;
 throughput in fluid particle-steps per second = fluid particles x steps / s.
@@ -93,9 +93,11 @@ GLDISPATCH = "libGLdispatch.so.0"  # pySPlisHSPlasH's import segfaults without i
 # Full mode: the measurement. Quick mode: a smoke test of the whole pipeline.
 MODES = {
     False: {"target_fluid": 50_000, "tolerance": 0.05, "steps": 100, "repeats": 3,
-            "warmup_steps": 2, "cold_steps": 5, "reference_cold": True},
+            "warmup_steps": 2, "cold_steps": 5, "reference_cold": True,
+            "busy_retries": BUSY_RETRIES},
     True: {"target_fluid": 4_000, "tolerance": 0.15, "steps": 5, "repeats": 1,
-           "warmup_steps": 1, "cold_steps": 2, "reference_cold": False},
+           "warmup_steps": 1, "cold_steps": 2, "reference_cold": False,
+           "busy_retries": 0},  # a smoke test: busy runs are flagged, not redone
 }
 
 WORKERS = {"telesph": "benchmarks._throughput_worker",
@@ -247,14 +249,16 @@ def _median_or_none(values) -> float | None:
     return statistics.median(vals) if vals else None
 
 
-def _redo_busy(r: dict, attempt: int, label: str, what: str, discarded: list) -> bool:
+def _redo_busy(r: dict, attempt: int, label: str, what: str, discarded: list,
+               retries: int = BUSY_RETRIES) -> bool:
     """Print one run's line; True if it ran on a busy machine and may be redone.
 
-    A run to redo gets role "discarded" and is appended to ``discarded``;
-    then this waits BUSY_PAUSE_S seconds for the machine to calm down.
+    A run to redo (at most ``retries`` times) gets role "discarded" and is
+    appended to ``discarded``; then this waits BUSY_PAUSE_S seconds for the
+    machine to calm down.
     """
     busy = r["other_cores"] is not None and r["other_cores"] > BUSY_CORES
-    redo = busy and attempt < BUSY_RETRIES
+    redo = busy and attempt < retries
     print(f"  {label}  {what}; other load {_fmt(r['other_cores'], 0, 2).strip()} cores"
           + ("  -> busy machine, redo" if redo else ""), flush=True)
     if redo:
@@ -672,6 +676,7 @@ def run(out: Path, quick: bool) -> dict:
     geo = geometry(mode["target_fluid"])
     all_threads = int(numba.config.NUMBA_NUM_THREADS)
     thread_counts = sorted({1, all_threads})
+    retries = mode["busy_retries"]
 
     probes = {w: probe_scene(geo, w) for w in WALLS}
     fluid = probes[WALLS[0]]["fluid_particles"]
@@ -700,6 +705,7 @@ def run(out: Path, quick: bool) -> dict:
         "steps": mode["steps"], "repeats": mode["repeats"],
         "warmup_steps": mode["warmup_steps"], "cold_steps": mode["cold_steps"],
         "reference_warmup_steps": REF_WARMUP_STEPS,
+        "busy_cores": BUSY_CORES, "busy_retries": retries,
         "default_support": DEFAULT_SUPPORT, "matched_support": MATCHED_SUPPORT,
         "pysph_hdx": PYSPH_HDX,
         "targets": {"pySPlisHSPlasH": TARGET_SPLASH, "PySPH": TARGET_PYSPH},
@@ -717,7 +723,7 @@ def run(out: Path, quick: bool) -> dict:
     cold_c = next(c for c in configs if c["code"] == "telesph" and c["walls"] == "clamp"
                   and c["threads"] == all_threads and c["support"] == DEFAULT_SUPPORT)
     discarded = []
-    for attempt in range(BUSY_RETRIES + 1):
+    for attempt in range(retries + 1):
         cold_dir = tempfile.mkdtemp(prefix="telesph-numba-cold-")
         try:
             cold = run_worker({**cold_c["cfg"], "steps": mode["cold_steps"]},
@@ -727,7 +733,7 @@ def run(out: Path, quick: bool) -> dict:
         cold.update(role="cold", config=cold_c["name"], attempt=attempt)
         if not _redo_busy(cold, attempt, f"cold compile ({cold_c['name']}, empty "
                           "NUMBA_CACHE_DIR)", f"first step {cold['first_step_s']:.2f} s",
-                          discarded):
+                          discarded, retries):
             break
 
     # 2. Warm-up: fill the caches (recompiles here if the sources changed); a reference
@@ -744,7 +750,7 @@ def run(out: Path, quick: bool) -> dict:
     if mode["reference_cold"] and status.get(next(c["name"] for c in configs
                                                   if c["code"] == "PySPH")) == "measured":
         c = next(c for c in configs if c["code"] == "PySPH" and c["threads"] == all_threads)
-        for attempt in range(BUSY_RETRIES + 1):
+        for attempt in range(retries + 1):
             home = tempfile.mkdtemp(prefix="telesph-pysph-home-")
             try:
                 r = run_worker({**c["cfg"], "steps": mode["cold_steps"]},
@@ -757,7 +763,7 @@ def run(out: Path, quick: bool) -> dict:
             r.update(role="cold", config=c["name"], attempt=attempt)
             ref_cold["PySPH"] = r
             if not _redo_busy(r, attempt, f"cold build ({c['name']}, empty HOME)",
-                              f"setup {r['setup_s']:.2f} s", discarded):
+                              f"setup {r['setup_s']:.2f} s", discarded, retries):
                 break
     warmed: set[tuple] = set()
     for c in configs:
@@ -785,13 +791,13 @@ def run(out: Path, quick: bool) -> dict:
                   flush=True)
 
     # 3. The measurement, configurations in turns.
-    #    A busy run is redone (see _redo_busy), at most BUSY_RETRIES times.
+    #    A busy run is redone (see _redo_busy), at most ``retries`` times.
     runs = []
     for rep in range(mode["repeats"]):
         for c in configs:
             if status[c["name"]] != "measured":
                 continue
-            for attempt in range(BUSY_RETRIES + 1):
+            for attempt in range(retries + 1):
                 try:
                     r = run_worker(c["cfg"], c["env"], WORKERS[c["code"]])
                 except WorkerError as exc:
@@ -804,7 +810,7 @@ def run(out: Path, quick: bool) -> dict:
                 what = (f"{r['particle_steps_per_s'] / 1e6:8.3f} M particle-steps/s  "
                         f"({r['timed_s']:.2f} s for {r['steps']} steps)")
                 if not _redo_busy(r, attempt, f"repeat {rep + 1}/{mode['repeats']}  "
-                                  f"{c['name']:<52}", what, discarded):
+                                  f"{c['name']:<52}", what, discarded, retries):
                     break
             if r is not None:
                 runs.append(r)
