@@ -87,6 +87,8 @@ PAPER_SOURCES = {
 }
 # The validation cases' own setups (validation/hydrostatic.py TARGET, validation/archimedes.py
 # tank + volume summation, its better density formulation): the centres of the knob sweeps.
+# The column's is h = 2 l, the case's setting when this study first ran; the study's
+# support_ratio sweep is what moved the 2D case to 2.5 l.
 VALIDATED_COLUMN = {"walls.model": "particles", "material.eos": "tait",
                     "solver.pressure_force": "consistent", "solver.kernel": "cubic_spline",
                     "solver.support_ratio": 2.0}
