@@ -10,7 +10,8 @@
 SCENE is a built-in scene name or a path to a TOML scene file. A user's
 mistake ends with one line naming the file, the key and what is allowed
 (exit status 2), never a traceback; a diverged run exits with 3, an
-interrupted one with 130.
+interrupted one with 130. A sweep exits with 0 when every variant completed or
+diverged (both are rows of its table), 1 when one failed otherwise.
 """
 
 from __future__ import annotations
@@ -101,13 +102,14 @@ def cmd_sweep(args) -> int:
         f"{n} {s}" for s, n in sorted(counts.items())) + f"); table {res.table}"
         + (f", plot {res.plot}" if res.plot else ""))
     for r in res.failed:
-        print(f"  {r['variant']}: {r['status']}: {str(r['error']).splitlines()[0]}",
-              file=sys.stderr)
+        first = (str(r["error"]).splitlines() or [""])[0]
+        print(f"  {r['variant']}: {r['status']}: {first}", file=sys.stderr)
     if res.interrupted:
         print("telesph: sweep interrupted; run the same command again to resume it",
               file=sys.stderr)
         return 130
-    return 0
+    # a diverged variant is a result; a failed one (an error other than divergence) is not
+    return 1 if any(r["status"] == "failed" for r in res.rows) else 0
 
 
 def parser() -> argparse.ArgumentParser:
