@@ -40,7 +40,7 @@ import sys
 import tempfile
 import time
 
-from benchmarks._throughput_worker import neighbour_counts, peak_rss_bytes
+from benchmarks._throughput_worker import neighbour_counts, package_version, peak_rss_bytes
 
 FLUID_VOLUME_M3 = 1.228 * 1.0 * 0.55  # dam_break_3d's column
 
@@ -156,7 +156,7 @@ def measure(cfg: dict) -> dict:
     b = info["c0"] ** 2 * 1000.0 / info["gamma"]
     return {
         "code": "PySPH",
-        "version": _version("pysph"),
+        "version": package_version("pysph"),
         "method": f"WCSPHScheme, {info['integrator']} (its dam_break_3d example)",
         "walls": "pysph_boundary_particles",
         "threads_requested": cfg["threads"],
@@ -200,15 +200,6 @@ def measure(cfg: dict) -> dict:
         "peak_rss_bytes": peak_rss_bytes(),
         "warnings": [],
     }
-
-
-def _version(dist: str) -> str | None:
-    from importlib import metadata
-
-    try:
-        return metadata.version(dist)
-    except metadata.PackageNotFoundError:
-        return None
 
 
 def main(argv: list[str]) -> int:

@@ -57,7 +57,7 @@ import sys
 import tempfile
 import time
 
-from benchmarks._throughput_worker import neighbour_counts, peak_rss_bytes
+from benchmarks._throughput_worker import neighbour_counts, package_version, peak_rss_bytes
 
 WALL_GAP = 1.1  # boundary particles to the nearest fluid site, in spacings l (see above)
 GAMMA = 1.0  # EOS exponent: 1 makes it telesph's linear p = c^2 (rho - rho0), clamped at 0
@@ -208,7 +208,7 @@ def measure(cfg: dict) -> dict:
     counts = neighbour_counts(x, xb, support)
     return {
         "code": "pySPlisHSPlasH",
-        "version": _version("pysplishsplash"),
+        "version": package_version("pysplishsplash"),
         "method": "WCSPH (simulationMethod 0)",
         "walls": "akinci",
         "wall_gap_spacings": float(cfg.get("wall_gap", WALL_GAP)),
@@ -252,15 +252,6 @@ def measure(cfg: dict) -> dict:
         "peak_rss_bytes": peak_rss_bytes(),
         "warnings": warnings,
     }
-
-
-def _version(dist: str) -> str | None:
-    from importlib import metadata
-
-    try:
-        return metadata.version(dist)
-    except metadata.PackageNotFoundError:
-        return None
 
 
 def main(argv: list[str]) -> int:

@@ -74,6 +74,16 @@ def neighbour_counts(x_fluid, x_wall, radius: float) -> dict:
             "fluid_max": int(own.max()), "radius_m": radius}
 
 
+def package_version(dist: str) -> str | None:
+    """The installed version of distribution ``dist``, None when it is not installed."""
+    from importlib import metadata
+
+    try:
+        return metadata.version(dist)
+    except metadata.PackageNotFoundError:
+        return None
+
+
 def measure(cfg: dict) -> dict:
     """Run the measurement described by ``cfg``; returns the result dict (units in names)."""
     t0 = time.perf_counter()
