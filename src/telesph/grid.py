@@ -4,7 +4,11 @@ Step 1 assigns every particle to a cubic cell of side >= h / reach and
 counting-sorts the particles by cell; step 2 lists, for each particle, every
 other particle closer than h (r <= h) from the (2 reach + 1)^d cells around
 its own (the paper's own-and-adjacent buckets for reach 1; the solver uses
-reach 2), as a CSR list (``start`` of length n + 1, ``index`` int32).
+reach 2), as a CSR list (``start`` of length n + 1, ``index`` int32). The
+candidates are scanned once: each particle writes into its own row of a
+padded buffer (rows widened and the scan redone when one overflows, which
+happens in the first steps only), then the rows are compacted into the CSR
+list, in the same order as a count-then-fill search would give.
 
 Particles outside the grid box are clamped into its border cells. Clamping is
 1-Lipschitz per axis, so two particles within h of each other still land in
@@ -59,18 +63,19 @@ def counting_sort(cell, n, ncells, start, order):
 
 
 @parallel_kernel
-def _scan_neighbours(x, n, cell, dims, reach, start, order, active, h2, nb_start, nb_index,
-                     fill):
-    """Count (fill = False) or write (fill = True) the neighbours of each active particle.
+def _scan_neighbours(x, n, cell, dims, reach, start, order, active, h2, cap, counts, padded):
+    """Write the neighbours of each active particle i into ``padded[i * cap:]`` (at most
+    ``cap``) and their true count into ``counts[i + 1]`` (0 for inactive particles).
 
-    Cells reach ``reach`` cells to each side (cell size >= h / reach).
-    Counting writes ``nb_start[i + 1]``; filling writes from ``nb_start[i]``. The
-    cells along x of each (dy, dz) row are contiguous in cell order, so each
-    row is one range of ``order``.
+    One pass over the candidates: a count above ``cap`` means the caller must
+    retry with a larger ``cap``. Cells reach ``reach`` cells to each side (cell
+    size >= h / reach). The cells along x of each (dy, dz) row are contiguous
+    in cell order, so each row is one range of ``order``.
     """
     nx, ny, nz = dims[0], dims[1], dims[2]
     for i in prange(n):
-        k = nb_start[i] if fill else 0
+        k = 0
+        base = i * cap
         if active[i]:
             c = cell[i]
             ix = c % nx
@@ -90,11 +95,20 @@ def _scan_neighbours(x, n, cell, dims, reach, start, order, active, h2, nb_start
                         ry = xi1 - x[j, 1]
                         rz = xi2 - x[j, 2]
                         if rx * rx + ry * ry + rz * rz <= h2 and j != i:
-                            if fill:
-                                nb_index[k] = j
+                            if k < cap:
+                                padded[base + k] = j
                             k += 1
-        if not fill:
-            nb_start[i + 1] = k
+        counts[i + 1] = k
+
+
+@parallel_kernel
+def _compact(n, cap, nb_start, padded, nb_index):
+    """Copy each particle's neighbours from its padded row to its CSR range."""
+    for i in prange(n):
+        s = nb_start[i]
+        base = i * cap
+        for k in range(nb_start[i + 1] - s):
+            nb_index[s + k] = padded[base + k]
 
 
 @serial_kernel
@@ -141,6 +155,10 @@ class BucketGrid:
         self._active = np.ones(0, dtype=np.bool_)
         self.nb_start = np.zeros(1, dtype=np.int64)
         self.nb_index = np.zeros(0, dtype=np.int32)
+        # neighbours are first written to rows of _cap slots per particle (one pass over the
+        # candidates instead of a counting pass and a filling pass), then compacted
+        self._cap = 16
+        self._padded = np.zeros(0, dtype=np.int32)
         self.n = 0
 
     def _fit(self, lo: np.ndarray, hi: np.ndarray) -> None:
@@ -208,13 +226,19 @@ class BucketGrid:
         h2 = h * h
         if active is None:
             active = self._all_active(n)
-        args = (x, n, self.cell, self.dims, self.reach, self.start, self.order, active, h2,
-                self.nb_start)
-        _scan_neighbours(*args, self.nb_index, False)
+        args = (x, n, self.cell, self.dims, self.reach, self.start, self.order, active, h2)
+        while True:
+            if self._padded.size < n * self._cap:
+                self._padded = np.zeros(n * self._cap, dtype=np.int32)
+            _scan_neighbours(*args, self._cap, self.nb_start, self._padded)
+            most = int(self.nb_start[1: n + 1].max()) if n else 0
+            if most <= self._cap:
+                break
+            self._cap = most + max(4, most // 8)  # a row overflowed: widen the rows, rescan
         total = _prefix(n, self.nb_start)
         if self.nb_index.size < total:
             self.nb_index = np.zeros(int(total * 1.25) + 16, dtype=np.int32)
-        _scan_neighbours(*args, self.nb_index, True)
+        _compact(n, self._cap, self.nb_start, self._padded, self.nb_index)
         return self.nb_start[: n + 1], self.nb_index[:total]
 
     def _all_active(self, n: int) -> np.ndarray:
