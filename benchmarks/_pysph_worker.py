@@ -33,14 +33,18 @@ Prints one JSON object on the last line of stdout.
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import sys
 import tempfile
 import time
 
-from benchmarks._throughput_worker import neighbour_counts, package_version, peak_rss_bytes
+from benchmarks._throughput_worker import (
+    neighbour_counts,
+    package_version,
+    peak_rss_bytes,
+    worker_main,
+)
 
 FLUID_VOLUME_M3 = 1.228 * 1.0 * 0.55  # dam_break_3d's column
 
@@ -203,14 +207,8 @@ def measure(cfg: dict) -> dict:
 
 
 def main(argv: list[str]) -> int:
-    """Parse the JSON config in ``argv[0]``, measure, print the result as one JSON line."""
-    if len(argv) != 1:
-        print(__doc__, file=sys.stderr)
-        return 2
-    result = measure(json.loads(argv[0]))
-    sys.stdout.write("\n" + json.dumps(result) + "\n")
-    sys.stdout.flush()
-    return 0
+    """The PySPH worker's entry point (see :func:`benchmarks._throughput_worker.worker_main`)."""
+    return worker_main(measure, argv, __doc__)
 
 
 if __name__ == "__main__":

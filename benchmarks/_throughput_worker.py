@@ -167,15 +167,20 @@ def measure(cfg: dict) -> dict:
     }
 
 
-def main(argv: list[str]) -> int:
+def worker_main(measure_fn, argv: list[str], usage: str | None) -> int:
     """Parse the JSON config in ``argv[0]``, measure, print the result as one JSON line."""
     if len(argv) != 1:
-        print(__doc__, file=sys.stderr)
+        print(usage, file=sys.stderr)
         return 2
-    result = measure(json.loads(argv[0]))
+    result = measure_fn(json.loads(argv[0]))
     sys.stdout.write("\n" + json.dumps(result) + "\n")
     sys.stdout.flush()
     return 0
+
+
+def main(argv: list[str]) -> int:
+    """The telesph worker's entry point (see :func:`worker_main`)."""
+    return worker_main(measure, argv, __doc__)
 
 
 if __name__ == "__main__":

@@ -133,7 +133,7 @@ class Run:
         before["solver"].pop("t_end")
         now["solver"].pop("t_end")
         if before != now:
-            diff = _first_difference(before, now)
+            diff = first_difference(before, now)
             raise SceneError("--resume", str(self.out), f"the scene differs from the run's "
                              f"scene.toml at {diff}: resume needs the same scene")
         if not self._checkpoints():
@@ -337,13 +337,14 @@ class _Progress:
             self.bar.close()
 
 
-def _first_difference(a, b, path: str = "") -> str:
+def first_difference(a, b, path: str = "") -> str:
+    """The key path of the first place where two nested dicts/lists differ, with both values."""
     if isinstance(a, dict) and isinstance(b, dict):
         for k in list(a) + [k for k in b if k not in a]:
             if a.get(k) != b.get(k):
-                return _first_difference(a.get(k), b.get(k), f"{path}.{k}" if path else k)
+                return first_difference(a.get(k), b.get(k), f"{path}.{k}" if path else k)
     if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
         for i, (x, y) in enumerate(zip(a, b, strict=True)):
             if x != y:
-                return _first_difference(x, y, f"{path}[{i}]")
+                return first_difference(x, y, f"{path}[{i}]")
     return f"{path} ({a!r} != {b!r})"

@@ -202,13 +202,13 @@ def _action(vdir: Path, scene, steps: int | None, t_end: float, metric_names: li
     info_path = vdir / "run.json"
     if not info_path.exists():
         return "fresh", None
-    from .runner import _first_difference
+    from .runner import first_difference
 
     saved = scenefile.to_dict(scenefile.load(str(vdir / "scene.toml")))
     before, now = _comparable(saved), _comparable(scenefile.to_dict(scene))
     if before != now:
         raise SceneError("--out", str(vdir), "holds a run of another scene (differs at "
-                         f"{_first_difference(before, now)}): choose another --out or remove "
+                         f"{first_difference(before, now)}): choose another --out or remove "
                          "that directory")
     info = json.loads(info_path.read_text())
     threads = saved["solver"].get("threads")
@@ -367,7 +367,6 @@ def _run_local(tasks: list[dict], metrics, workers: int, on_row: Callable[[dict]
     """Run tasks in a spawn process pool; returns True when interrupted by Ctrl-C."""
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
-    from concurrent.futures.process import BrokenProcessPool
 
     ctx = multiprocessing.get_context("spawn")
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_ignore_sigint)
@@ -375,7 +374,7 @@ def _run_local(tasks: list[dict], metrics, workers: int, on_row: Callable[[dict]
     interrupted = False
     try:
         for fut in as_completed(futures):
-            on_row(_result_or_failure(fut, futures[fut], BrokenProcessPool))
+            on_row(_result_or_failure(fut, futures[fut]))
     except KeyboardInterrupt:
         interrupted = True
         for fut in futures:
@@ -383,16 +382,17 @@ def _run_local(tasks: list[dict], metrics, workers: int, on_row: Callable[[dict]
         # the running variants received the same Ctrl-C and checkpoint; collect them
         for fut in futures:
             if not fut.cancelled():
-                on_row(_result_or_failure(fut, futures[fut], BrokenProcessPool))
+                on_row(_result_or_failure(fut, futures[fut]))
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
     return interrupted
 
 
-def _result_or_failure(fut, task: dict, broken: type) -> dict:
+def _result_or_failure(fut, task: dict) -> dict:
+    """The future's row, or a failed row when its worker died (BrokenProcessPool included)."""
     try:
         return fut.result()
-    except (broken, Exception) as err:  # noqa: BLE001 - a worker died: record it
+    except Exception as err:  # noqa: BLE001 - a worker died: record it
         return {"variant": task["name"], "rep": task["rep"], **task["values"],
                 "status": "failed", "error": f"worker process failed: {err!r}"}
 
@@ -409,7 +409,7 @@ def _run_dask(tasks: list[dict], metrics, address: str, on_row: Callable[[dict],
                                  f"-{os.getpid()}-{i}") for i, t in enumerate(tasks)]
         by_key = {f.key: t for f, t in zip(futures, tasks, strict=True)}
         for fut in as_completed(futures):
-            on_row(_result_or_failure(fut, by_key[fut.key], Exception))
+            on_row(_result_or_failure(fut, by_key[fut.key]))
 
 
 # -- the table -----------------------------------------------------------------
