@@ -102,6 +102,22 @@ def _scan_neighbours(x, n, cell, dims, reach, start, order, active, h2, cap, cou
 
 
 @parallel_kernel
+def max_displacement2(x, x_ref, n):
+    """Largest squared distance (m^2) between the first n rows of ``x`` and ``x_ref``
+    (inf where either is not finite)."""
+    d2 = 0.0
+    for i in prange(n):
+        dx = x[i, 0] - x_ref[i, 0]
+        dy = x[i, 1] - x_ref[i, 1]
+        dz = x[i, 2] - x_ref[i, 2]
+        di = dx * dx + dy * dy + dz * dz
+        if not di < np.inf:  # NaN too
+            di = np.inf
+        d2 = max(d2, di)
+    return d2
+
+
+@parallel_kernel
 def _compact(n, cap, nb_start, padded, nb_index):
     """Copy each particle's neighbours from its padded row to its CSR range."""
     for i in prange(n):

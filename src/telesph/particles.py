@@ -35,12 +35,10 @@ FIELDS: dict[str, tuple[tuple[int, ...], str]] = {
     "phase": ((), "i4"),  # 0 fluid, -1 wall, k > 0 body k
     "pinned": ((), "?"),  # skips integration, collisions and walls
     "pid": ((), "i8"),  # stable id, for ParaView and for following particles
+    "x_list": ((3,), "f"),  # position at the last neighbour-list build (solver.skin), m
 }
 
 
-# Gather and copy-back are two kernels, not two prange loops in one: numba may
-# fuse consecutive prange loops over the same range, which is wrong here (the
-# copy-back of row i must wait for every gather that reads row i).
 @parallel_kernel
 def _gather_rows(arrays, order, n, scratch):
     """scratch[k][:n] <- arrays[k][order[:n]] for each array of a tuple of same-typed ones."""
@@ -48,14 +46,6 @@ def _gather_rows(arrays, order, n, scratch):
         j = order[i]
         for k in range(len(arrays)):
             scratch[k][i] = arrays[k][j]
-
-
-@parallel_kernel
-def _copy_rows(scratch, n, arrays):
-    """arrays[k][:n] <- scratch[k][:n]."""
-    for i in prange(n):
-        for k in range(len(arrays)):
-            arrays[k][i] = scratch[k][i]
 
 
 # Recomputed by every step before they are read (steps 3, 6, 7-11): the per-step
@@ -79,6 +69,7 @@ class Particles:
         self.n = 0
         self.capacity = 0
         self._next_pid = 0
+        self.generation = 0  # counts adds and removals (neighbour lists must be rebuilt)
         self.arrays: dict[str, np.ndarray] = {}
         self._scratch: dict[str, np.ndarray] = {}
         self._allocate(max(capacity, 16))
@@ -136,14 +127,19 @@ class Particles:
         A["phase"][s] = phase
         A["pinned"][s] = pinned
         A["pid"][s] = np.arange(self._next_pid, self._next_pid + k)
+        A["x_list"][s] = 0.0  # meaningless until the next build (generation changed)
         self._next_pid += k
         self.n += k
+        self.generation += 1
         return s
 
     def permute(self, order: np.ndarray, skip: frozenset = frozenset()) -> None:
         """Reorder the live particles so that new row i is old row ``order[i]``.
 
-        Fields named in ``skip`` are left as they are (garbage afterwards).
+        Each field is gathered into a spare buffer that then becomes the field
+        (the old one becomes the spare): hold no reference to a field array
+        across a call. Fields named in ``skip`` are left as they are (garbage
+        afterwards).
         """
         n = self.n
         groups: dict[tuple, list[str]] = {}
@@ -152,13 +148,14 @@ class Particles:
                 continue
             groups.setdefault((arr.dtype.str, arr.ndim), []).append(name)
             scratch = self._scratch.get(name)
-            if scratch is None or scratch.shape[0] < n:
+            if scratch is None or scratch.shape != arr.shape:
                 self._scratch[name] = np.empty_like(arr)
         for names in groups.values():
             arrays = tuple(self.arrays[k] for k in names)
             scratch = tuple(self._scratch[k] for k in names)
             _gather_rows(arrays, order, n, scratch)
-            _copy_rows(scratch, n, arrays)
+            for k in names:
+                self.arrays[k], self._scratch[k] = self._scratch[k], self.arrays[k]
 
     def keep(self, rows: np.ndarray) -> None:
         """Keep only the live particles at ``rows`` (in that order); the rest are removed."""
@@ -167,6 +164,7 @@ class Particles:
             raise IndexError("rows outside the live particles")
         self.n = len(rows)
         self.permute(rows)
+        self.generation += 1
 
     def __getitem__(self, name: str) -> np.ndarray:
         """Live view of one field: vectors as (n, dim), scalars as (n,)."""

@@ -125,7 +125,12 @@ class Solver:
                                                                               "float32"))
     threads: int = key(0, doc="numba threads; 0: all cores", lo=0)
     serial: bool = key(False, doc="run the serial variant of every kernel")
-    sort_every: int = key(1, doc="reorder particles in memory by cell every N steps", lo=1)
+    sort_every: int = key(5, doc="reorder particles in memory by cell at every N-th build of "
+                          "the neighbour lists", lo=1)
+    skin: float = key(0.0, doc="neighbour-list skin as a fraction of h: lists hold pairs "
+                      "within (1 + skin) h and are rebuilt only when a particle has moved more "
+                      "than skin h / 2 since the last build (exact: no pair within h is "
+                      "missed); 0: rebuilt every step", lo=0.0, hi=1.0)
     spacing: float = key(0.0, "m", "the fluid spacing l that sets h = support_ratio l; 0: the "
                          "smallest [[fluid]] block's (required without blocks)", lo=0.0)
 

@@ -46,7 +46,13 @@ class Simulation:
         margin = 2.0 * self.k.h
         lo = self.k.box_lo - margin
         hi = self.k.box_hi + margin
-        self.grid = BucketGrid(scene.dim, self.k.h, lo=lo, hi=hi, reach=GRID_REACH)
+        self.skin = float(scene.solver.skin)
+        self.list_radius = (1.0 + self.skin) * self.k.h  # m, pairs kept in the lists
+        self.grid = BucketGrid(scene.dim, self.list_radius, lo=lo, hi=hi, reach=GRID_REACH)
+        self.builds = 0  # neighbour-list builds so far (memory is sorted every sort_every-th)
+        self.list_generation = -1  # particles.generation at the last build; -1: none yet
+        self.list_from_state = False  # rebuild the lists of a restored state as they were
+        self.rebuilt = False  # the lists were built in this step
         nb = len(scene.body)
         self.body_pressure = (self.bodies.body_pressure if self.bodies is not None
                               else np.zeros(nb + 1, dtype=np.int8))
@@ -104,7 +110,9 @@ class Simulation:
         state = {f"particles/{k}": v for k, v in self.particles.state().items()}
         state["clock"] = np.array([self.t, self.dt], dtype=np.float64)
         state["counters"] = np.array([self.step_count, self.particles._next_pid,
-                                      int(self.warned_dt)], dtype=np.int64)
+                                      int(self.warned_dt), self.builds,
+                                      int(self.list_generation == self.particles.generation)],
+                                     dtype=np.int64)
         state["taps"] = np.array([[e.t_last, e.travelled, e.emitted] for e in self.emitters],
                                  dtype=np.float64).reshape(-1, 3)
         return state
@@ -116,10 +124,17 @@ class Simulation:
         P.reserve(n)
         P.n = n
         for name in P.arrays:
-            P.arrays[name][:n] = state[f"particles/{name}"]
+            if f"particles/{name}" in state or name != "x_list":  # (older checkpoints: none)
+                P.arrays[name][:n] = state[f"particles/{name}"]
+        P.generation += 1
         self.t, self.dt = (float(v) for v in state["clock"])
-        step, next_pid, warned = (int(v) for v in state["counters"])
+        counters = [int(v) for v in state["counters"]]
+        step, next_pid, warned = counters[:3]
         self.step_count, P._next_pid, self.warned_dt = step, next_pid, bool(warned)
+        self.builds = counters[3] if len(counters) > 3 else step
+        # the lists of the saved step were built from x_list in this memory order: build them
+        # again from there (same pairs, same order), so that the run continues bitwise
+        self.list_from_state = self.skin > 0 and len(counters) > 4 and counters[4] == 1
         for e, (t_last, travelled, emitted) in zip(self.emitters, state["taps"], strict=True):
             e.t_last, e.travelled, e.emitted = float(t_last), float(travelled), int(emitted)
 

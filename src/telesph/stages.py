@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from . import actuation, bodies, fluid, integrate, taps, timestep, walls
+from .grid import max_displacement2
 from .particles import PHASE_FLUID, TRANSIENT
 
 if TYPE_CHECKING:
@@ -56,21 +57,49 @@ class Stage:
         return f"{nums:>7}  {self.name:<34} [{self.touches}]  {self.why}"
 
 
+def _lists_valid(sim: Simulation) -> bool:
+    """Whether the neighbour lists of the last build still hold every pair within h: the
+    same particles, none moved more than skin h / 2 since (the lists reach (1 + skin) h)."""
+    P = sim.particles
+    if sim.skin <= 0 or sim.list_generation != P.generation:
+        return False
+    half_skin = 0.5 * sim.skin * sim.k.h
+    return max_displacement2(P.arrays["x"], P.arrays["x_list"], P.n) <= half_skin**2
+
+
 def _bucket(sim: Simulation) -> None:
-    P, grid = sim.particles, sim.grid
-    order = grid.assign(P.arrays["x"], P.n)
-    if sim.step_count % sim.scene.solver.sort_every == 0:
-        P.permute(order, skip=TRANSIENT)
-        grid.mark_sorted()
+    """Step 1, when the lists need a new build: bucket (and every sort_every-th build, sort
+    memory by cell) and record the positions the lists are built from."""
+    P, g = sim.particles, sim.grid
+    sim.rebuilt = False
+    if sim.list_from_state:  # a restored state: its lists, from its x_list, no sort
+        g.assign(P.arrays["x_list"], P.n)
+    elif _lists_valid(sim):
+        return
+    else:
+        order = g.assign(P.arrays["x"], P.n)
+        if sim.builds % sim.scene.solver.sort_every == 0:
+            P.permute(order, skip=TRANSIENT | {"x_list"})
+            g.mark_sorted()
+        sim.builds += 1
+        if sim.skin > 0:
+            P.arrays["x_list"][: P.n] = P.arrays["x"][: P.n]
+    sim.rebuilt = True
+    sim.list_generation = P.generation
 
 
 def _neighbours(sim: Simulation) -> None:
+    """Step 2: neighbour lists within (1 + skin) h, from the positions of the build."""
+    if not sim.rebuilt:
+        return
     P = sim.particles
     if sim.active.size < P.n:
         sim.active = np.zeros(P.capacity, dtype=np.bool_)
     # wall particles are sources only: they need no list of their own
     active = np.greater_equal(P.arrays["phase"][: P.n], 0, out=sim.active[: P.n])
-    sim.nb_start, sim.nb_index = sim.grid.neighbours(P.arrays["x"], active)
+    x = P.arrays["x_list"] if sim.skin > 0 else P.arrays["x"]
+    sim.nb_start, sim.nb_index = sim.grid.neighbours(x, active)
+    sim.list_from_state = False
 
 
 def _emit(sim: Simulation) -> None:
@@ -217,12 +246,16 @@ def plan(sim: Simulation) -> list[Stage]:
     if scene.tap:
         stages.append(Stage(f"emit fluid from {len(scene.tap)} tap(s)", (0,), "F",
                             "[[tap]] given", _emit))
-    stages.append(Stage("assign to buckets (sort by cell)", (1,), ftw, "always", _bucket))
+    skin = scene.solver.skin
+    when = f"when a particle moved > {skin:g} h / 2" if skin > 0 else "always"
+    stages.append(Stage("assign to buckets (sort by cell)", (1,), ftw, when, _bucket))
     if has_bodies:
         stages.append(Stage("map ids to rows (springs)", (1,), "T", "bodies have springs",
                             _slots))
     stages += [
-        Stage("find neighbours (5^d cells of h/2)", (2,), ftw, "always", _neighbours),
+        Stage("find neighbours (5^d cells of h/2)" if skin == 0 else
+              f"find neighbours within {1 + skin:g} h (5^d cells)", (2,), ftw, when,
+              _neighbours),
         Stage(f"density (3), {scene.solver.density} summation", (3,), ft,
               "wall particles lend mass" if wall_particles else "always", _density),
     ]
