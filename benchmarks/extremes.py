@@ -24,6 +24,7 @@ folder ``extremes_sweep/`` (``sweep.csv``; run directories not committed).
 from __future__ import annotations
 
 import json
+import math
 import shutil
 from pathlib import Path
 
@@ -109,7 +110,8 @@ def run(out: Path, quick: bool) -> dict:
     for p, row in zip(points, res.rows, strict=True):
         p.update(status=row["status"], outcome=outcome(row), error=row["error"],
                  t_reached=row.get("t_reached"), steps=row.get("steps"),
-                 wall_s=row.get("wall_s"), variant=row["variant"])
+                 wall_s=row.get("wall_s"), kinetic_peak=row.get("kinetic_peak"),
+                 variant=row["variant"])
     targets = check(points)
     results = {"points": points, "targets": targets}
     params = {"scene": str(SCENE.relative_to(SCENE.parents[2])), "base": BASE,
@@ -124,10 +126,26 @@ def run(out: Path, quick: bool) -> dict:
     return results
 
 
+def kinetic_ratio(p: dict, points: list[dict]) -> float:
+    """Peak kinetic energy of a run over the base case's at the same dt factor (NaN if unknown)."""
+    base = next((q for q in points if q["case"] == "base" and q["dt_factor"] == p["dt_factor"]),
+                None)
+    try:
+        return float(p["kinetic_peak"]) / float(base["kinetic_peak"])
+    except (KeyError, TypeError, ValueError, ZeroDivisionError):
+        return math.nan
+
+
 def check(points: list[dict]) -> dict:
-    """The two targets, with the runs that miss them."""
+    """The two targets, with the runs that miss them.
+
+    A miss names the peak kinetic energy of the fixed-dt runs that completed, over the
+    base case's: a completed run can still have run away (at specific gravity 3 the
+    body-body pressure of the rest-volume L^dens pumps energy in at every dt, and
+    whether a run passes the speed bound before t_end is chance).
+    """
     bad = [p for p in points if p["outcome"] in ("silent", "failed")]
-    misses = []
+    misses, notes = [], []
     for case in dict.fromkeys(p["case"] for p in points):
         mine = [p for p in points if p["case"] == case]
         adaptive = next(p for p in mine if p["dt_factor"] is None)
@@ -135,6 +153,9 @@ def check(points: list[dict]) -> dict:
                  and p["outcome"] == "completed"]
         if below and adaptive["outcome"] != "completed":
             misses.append(case)
+            notes.append(case + " (completed at " + ", ".join(
+                f"{p['dt_factor']:g} x CFL, peak kinetic energy {kinetic_ratio(p, points):.3g}"
+                " x the base's" for p in below) + ")")
     counts = {o: sum(p["outcome"] == o for p in points) for o in OUTCOME_COLOURS}
     return {
         "every_run_finite_or_stopped": {
@@ -144,7 +165,7 @@ def check(points: list[dict]) -> dict:
                           f"{p['case']} dt x{p['dt_factor']}: {p['outcome']}" for p in bad))},
         "adaptive_completes_what_fixed_below_estimate_completes": {
             "passed": not misses, "cases_missed": misses,
-            "detail": "every case" if not misses else "missed: " + "; ".join(misses)},
+            "detail": "every case" if not misses else "missed: " + "; ".join(notes)},
     }
 
 

@@ -47,3 +47,20 @@ def test_ablation_quick_table(tmp_path):
     table = (folder / "ablation.md").read_text()
     assert table.count("| body_fluid |") == 2 and table.count("| off |") == 2
     assert (folder / "sweep.png").stat().st_size > 0
+
+
+def test_extremes_miss_names_the_runaway_of_the_fixed_dt_completions():
+    from benchmarks.extremes import check
+
+    def point(case, factor, outcome, kinetic_peak):
+        return {"case": case, "dt_factor": factor, "outcome": outcome,
+                "kinetic_peak": kinetic_peak}
+
+    points = [point("base", f, "completed", 2.0) for f in (None, 0.25, 1.0)]
+    points += [point("heavy", None, "diverged", 40.0), point("heavy", 0.25, "completed", 20.0),
+               point("heavy", 1.0, "diverged", 50.0)]
+    miss = check(points)["adaptive_completes_what_fixed_below_estimate_completes"]
+    assert not miss["passed"] and miss["cases_missed"] == ["heavy"]
+    assert "0.25 x CFL, peak kinetic energy 10 x the base's" in miss["detail"]
+    points[3]["outcome"] = "completed"
+    assert check(points)["adaptive_completes_what_fixed_below_estimate_completes"]["passed"]
