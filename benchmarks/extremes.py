@@ -1,7 +1,10 @@
 """Stability at the extremes: does every run end finite, or stop with the divergence error?
 
 Base case: ``benchmarks/scenes/extremes_box.toml`` (a small telescopic box
-dropped into a pool). One key at a time is moved from the base: the spring
+dropped into a pool), mapped with each body model of :data:`MODELS`: the
+body defaults (L^dens ``body_fluid``, no body-body pressure) and the
+telescopic-box scene's (``rest_volume`` L^dens with body-body pressure, which
+the validation found the most accurate). One key at a time is moved from the base: the spring
 coefficient k over four decades, the damper d and the viscosity from zero to
 very high, the specific gravity from 0.1 to 10, and the peak stretch from 1
 to 5 (a strain actuation that expands the box to that size, ramped over a
@@ -13,12 +16,13 @@ process per core).
 
 Every run must end one of two ways: completed with a finite state, or
 stopped by the divergence error (which leaves a finite last good state).
-Targets: no run ends otherwise (``silent`` or ``failed``), and the adaptive
-dt completes every case that some fixed dt below the estimate completes.
-Writes ``extremes.json`` (provenance, every run, the targets) and
-``extremes.png`` (the map: cases x dt, coloured by outcome), with the sweep
-folder ``extremes_sweep/`` (``sweep.csv``; run directories not committed).
-``--quick``: three cases, three dt, 0.3 s.
+Targets, per model: no run ends otherwise (``silent`` or ``failed``), and the
+adaptive dt completes every case that some fixed dt below the estimate
+completes. Writes ``extremes.json`` (provenance, every run, the targets per
+model) and ``extremes.png`` (one map per model: cases x dt, coloured by
+outcome), with a sweep folder per model ``extremes_sweep_<model>/``
+(``sweep.csv``; run directories not committed). ``--quick``: two cases,
+three dt, 0.3 s, both models.
 """
 
 from __future__ import annotations
@@ -51,6 +55,12 @@ CASES = ([("body[0].k", v) for v in (1e3, 1e4, 1e6, 1e7)]
 FACTORS = (0.25, 0.5, 1.0, 2.0, 4.0)
 QUICK_CASES = [("stretch", 5.0)]
 QUICK_FACTORS = (0.5, 4.0)
+# body model name -> (description, the --set items that select it on the base scene)
+MODELS = {
+    "defaults": ("body defaults: L^dens body_fluid, no body-body pressure", ()),
+    "rest_volume": ("rest-volume L^dens + body-body pressure (the telescopic box's)",
+                    ("body[0].ldens='rest_volume'", "body[0].body_pressure=true")),
+}
 OUTCOME_COLOURS = {"completed": "#4caf50", "diverged": "#ff9800", "silent": "#d32f2f",
                    "failed": "#616161"}
 
@@ -62,9 +72,10 @@ def case_sets(case: dict) -> list[str]:
     return sets
 
 
-def cfl_estimate(case: dict) -> float:
-    """The CFL time step of the case at t = 0, s."""
-    return Simulation(scenefile.load(str(SCENE), case_sets(case))).dt_estimate()
+def cfl_estimate(case: dict, model: str) -> float:
+    """The CFL time step of the case at t = 0 with a body model of :data:`MODELS`, s."""
+    sets = [*MODELS[model][1], *case_sets(case)]
+    return Simulation(scenefile.load(str(SCENE), sets)).dt_estimate()
 
 
 def label(key: str, value: float) -> str:
@@ -82,48 +93,60 @@ def outcome(row: dict) -> str:
 
 
 def run(out: Path, quick: bool) -> dict:
-    """Run the map; returns the results written to ``extremes.json``."""
+    """Run the map of every body model; returns the results written to ``extremes.json``."""
     src = source_fingerprint()
-    cases = [(None, None)] + (QUICK_CASES if quick else CASES)
     factors = QUICK_FACTORS if quick else FACTORS
     t_end = 0.3 if quick else None
+    points, targets, folders, threads = [], {}, {}, None
+    for model in MODELS:
+        mine, folder, threads = run_model(model, out, quick, factors, t_end)
+        points += mine
+        folders[model] = str(folder)
+        targets[model] = check(mine)
+    results = {"points": points, "targets": targets,
+               "models": {m: {"description": d, "sets": list(s)} for m, (d, s) in MODELS.items()}}
+    params = {"scene": str(SCENE.relative_to(SCENE.parents[2])), "base": BASE,
+              "dt_factors": list(factors), "t_end": t_end or "scene's (3 s)",
+              "sweep_folders": folders}
+    data = {**metadata("extremes", threads, params, quick, src), "results": results}
+    write_json(Path(out) / "extremes.json", data)
+    plot(points, factors, Path(out) / "extremes.png", data)
+    for model, model_targets in targets.items():
+        for name, t in model_targets.items():
+            print(f"{model}: {name}: {'pass' if t['passed'] else 'FAIL'} ({t['detail']})")
+    return results
+
+
+def run_model(model: str, out: Path, quick: bool, factors, t_end) -> tuple[list, Path, int]:
+    """Every case x dt of one body model through one sweep: (points, sweep folder, threads)."""
+    cases = [(None, None)] + (QUICK_CASES if quick else CASES)
     points, grid = [], {k: [] for k in (*BASE, "solver.dt")}
     for key, value in cases:
         case = dict(BASE) if key is None else {**BASE, key: value}
-        est = cfl_estimate(case)
+        est = cfl_estimate(case, model)
         for factor in (None, *factors):
             dt = 0.0 if factor is None else factor * est
             for k in BASE:
                 grid[k].append(case[k])
             grid["solver.dt"].append(dt)
-            points.append({"case": "base" if key is None else label(key, value),
+            points.append({"model": model, "case": "base" if key is None else label(key, value),
                            "key": key, "value": value, "dt_factor": factor,
                            "dt": dt, "cfl_estimate": est})
     # "stretch" is not a scene key: turn it into the actuation's forces
     stretch = grid.pop("stretch")
     grid["actuation[0].forces"] = [[0.0, 0.0, -(s - 1.0)] for s in stretch]
-    folder = Path(out) / ("extremes_sweep_quick" if quick else "extremes_sweep")
+    folder = Path(out) / f"extremes_sweep_{model}{'_quick' if quick else ''}"
     if folder.exists():
         shutil.rmtree(folder)
-    res = run_sweep(str(SCENE), grid, folder, sets=("solver.force_dt=true",), zipped=True,
-                    t_end=t_end, metrics=("cost", "state", "energy"))
+    res = run_sweep(str(SCENE), grid, folder, sets=("solver.force_dt=true", *MODELS[model][1]),
+                    zipped=True, t_end=t_end, metrics=("cost", "state", "energy"))
     for p, row in zip(points, res.rows, strict=True):
         p.update(status=row["status"], outcome=outcome(row), error=row["error"],
                  t_reached=row.get("t_reached"), steps=row.get("steps"),
                  wall_s=row.get("wall_s"), kinetic_peak=row.get("kinetic_peak"),
                  variant=row["variant"])
-    targets = check(points)
-    results = {"points": points, "targets": targets}
-    params = {"scene": str(SCENE.relative_to(SCENE.parents[2])), "base": BASE,
-              "dt_factors": list(factors), "t_end": t_end or "scene's (3 s)",
-              "sweep_folder": str(folder)}
     threads = json.loads((folder / "sweep.json").read_text())["threads_per_run"]
-    data = {**metadata("extremes", threads, params, quick, src), "results": results}
-    write_json(Path(out) / "extremes.json", data)
-    plot(points, factors, Path(out) / "extremes.png", data)
-    for name, t in targets.items():
-        print(f"{name}: {'pass' if t['passed'] else 'FAIL'} ({t['detail']})")
-    return results
+    return points, folder, threads
 
 
 def kinetic_ratio(p: dict, points: list[dict]) -> float:
@@ -170,10 +193,32 @@ def check(points: list[dict]) -> dict:
 
 
 def plot(points: list[dict], factors, path: Path, data: dict) -> None:
-    """The stability map: one row per case, one column per dt, a cell per run."""
+    """The stability maps, one panel per body model: a row per case, a column per dt."""
+    models = list(dict.fromkeys(p["model"] for p in points))
     cases = list(dict.fromkeys(p["case"] for p in points))
     cols = [None, *factors]
-    fig, ax = plt.subplots(figsize=(2.0 + 1.3 * len(cols), 0.9 + 0.38 * len(cases)))
+    fig, axes = plt.subplots(1, len(models), squeeze=False,
+                             figsize=(1.0 + (1.2 + 1.3 * len(cols)) * len(models),
+                                      1.2 + 0.38 * len(cases)))
+    for ax, model in zip(axes[0], models, strict=True):
+        _map(ax, [p for p in points if p["model"] == model], cases, cols)
+        ax.set_title(MODELS[model][0], fontsize=9)
+    for ax in axes[0][1:]:
+        ax.set_yticks([])
+    handles = [plt.Rectangle((0, 0), 1, 1, color=c) for c in OUTCOME_COLOURS.values()]
+    fig.legend(handles, ["completed, finite", "stopped by the divergence error",
+                         "non-finite, not stopped", "failed otherwise"], fontsize=7,
+               loc="lower center", ncol=4, bbox_to_anchor=(0.5, 0.04))
+    fig.suptitle("extremes: outcome of every run (fixed dt as a multiple of the CFL estimate "
+                 "at t = 0)", fontsize=10)
+    fig.tight_layout(rect=(0, 0.09, 1, 1))
+    footer(fig, data)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _map(ax, points: list[dict], cases: list[str], cols: list) -> None:
+    """One model's map on ``ax``: a coloured cell per (case, dt) with its end."""
     for i, case in enumerate(cases):
         for j, f in enumerate(cols):
             p = next(q for q in points if q["case"] == case and q["dt_factor"] == f)
@@ -185,18 +230,8 @@ def plot(points: list[dict], factors, path: Path, data: dict) -> None:
     ax.set_xlim(0, len(cols))
     ax.set_ylim(len(cases), 0)
     ax.set_xticks(np.arange(len(cols)) + 0.47,
-                  ["adaptive"] + [f"{f:g} x CFL" for f in factors], fontsize=8)
+                  ["adaptive"] + [f"{f:g} x" for f in cols[1:]], fontsize=8)
     ax.set_yticks(np.arange(len(cases)) + 0.45, cases, fontsize=8)
     ax.tick_params(length=0)
-    for s in ax.spines.values():
-        s.set_visible(False)
-    handles = [plt.Rectangle((0, 0), 1, 1, color=c) for c in OUTCOME_COLOURS.values()]
-    ax.legend(handles, ["completed, finite", "stopped by the divergence error",
-                        "non-finite, not stopped", "failed otherwise"], fontsize=7,
-              loc="upper left", bbox_to_anchor=(1.0, 1.0))
-    ax.set_title("extremes: outcome of every run (fixed dt as a multiple of the CFL "
-                 "estimate at t = 0)", fontsize=9)
-    fig.tight_layout(rect=(0, 0.05, 1, 1))
-    footer(fig, data)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    for sp in ax.spines.values():
+        sp.set_visible(False)

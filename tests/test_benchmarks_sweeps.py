@@ -20,7 +20,9 @@ def test_extremes_quick_every_run_ends_finite_or_stopped(tmp_path):
     run_study("extremes", tmp_path)
     data = json.loads((tmp_path / "extremes.json").read_text())
     points = data["results"]["points"]
-    assert len(points) == 2 * 3  # (base, stretch 5) x (adaptive, 0.5, 4 x CFL)
+    # 2 body models x (base, stretch 5) x (adaptive, 0.5, 4 x CFL)
+    assert len(points) == 2 * 2 * 3
+    assert {p["model"] for p in points} == {"defaults", "rest_volume"}
     assert {p["outcome"] for p in points} <= {"completed", "diverged"}
     for p in points:
         if p["dt_factor"] is None:
@@ -28,7 +30,8 @@ def test_extremes_quick_every_run_ends_finite_or_stopped(tmp_path):
         else:
             assert p["dt"] == p["dt_factor"] * p["cfl_estimate"] > 0
     targets = data["results"]["targets"]
-    assert all(t["passed"] for t in targets.values()), targets
+    assert set(targets) == {"defaults", "rest_volume"}
+    assert all(t["passed"] for model in targets.values() for t in model.values()), targets
     assert (tmp_path / "extremes.png").stat().st_size > 0
 
 
