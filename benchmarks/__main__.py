@@ -8,7 +8,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from . import ablation, extremes, profile, scaling, throughput, tradeoff
+from . import ablation, extremes, profile, scaling, skin, throughput, tradeoff
 
 # name -> ``run(out: Path, quick: bool) -> dict``; add new studies here.
 STUDIES: dict[str, Callable[[Path, bool], dict]] = {
@@ -16,6 +16,7 @@ STUDIES: dict[str, Callable[[Path, bool], dict]] = {
     "scaling": scaling.run_scaling,
     "memory": scaling.run_memory,
     "profile": profile.run,
+    "skin": skin.run,
     "tradeoff": tradeoff.run,
     "extremes": extremes.run,
     "ablation": ablation.run,

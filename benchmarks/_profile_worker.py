@@ -2,8 +2,9 @@
 
     python -m benchmarks._profile_worker '{"kind": "dam_break", ...}'
 
-``kind`` is ``dam_break`` (with ``spacing``, ``width``, ``tank`` in m and a
-fixed ``dt`` in s) or ``scene`` (a shipped scene by ``scene`` name). Runs
+``kind`` is ``dam_break`` (with ``spacing``, ``width``, ``tank`` in m, a
+fixed ``dt`` in s and optionally ``walls`` and ``support_ratio``) or
+``scene`` (a shipped scene by ``scene`` name). Runs
 one step (kernel loading), then ``steps`` steps, and prints one JSON line:
 the per-stage wall seconds summed over those steps, the thread count and
 the particle count.
@@ -20,9 +21,12 @@ def main(argv: list[str]) -> int:
     from telesph import Simulation, scenefile, scenes
 
     if cfg["kind"] == "dam_break":
+        walls = cfg.get("walls", "clamp")
+        extra = {"support_ratio": cfg["support_ratio"]} if cfg.get("support_ratio") else {}
         scene = scenes.dam_break(dim=3, spacing=cfg["spacing"], width=cfg["width"],
-                                 tank=cfg["tank"], walls="clamp", dt=cfg["dt"])
-        label = "3D dam break, clamp walls"
+                                 tank=cfg["tank"], walls=walls, dt=cfg["dt"], **extra)
+        label = (f"3D dam break, {'clamp walls' if walls == 'clamp' else 'boundary particles'}"
+                 + (f", support {cfg['support_ratio']:g} l" if extra else ""))
     else:
         scene = scenefile.load(cfg["scene"])
         label = cfg["scene"]

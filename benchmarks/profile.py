@@ -1,7 +1,9 @@
 """Profile of one step: wall time per stage of the plan (paper step order).
 
-Two scenes: the 3D dam break of :mod:`benchmarks.throughput` (clamp walls,
-about 50,000 fluid particles) and ``telescopic_box_3d`` as shipped. Each
+Three runs: the 3D dam break of :mod:`benchmarks.throughput` (about 50,000
+fluid particles) with clamp walls at the default support and with boundary
+particles at 2 l (the throughput study's parity set-up), and
+``telescopic_box_3d`` as shipped. Each
 runs in a fresh process (``benchmarks._profile_worker``) at every core:
 one step to load the kernels, then ``STEPS`` steps whose per-stage wall
 times (``Simulation.stage_seconds``) are summed. Writes ``profile.json``
@@ -38,8 +40,9 @@ def run(out: Path, quick: bool) -> dict:
     steps = 5 if quick else STEPS
     geo = geometry(4_000 if quick else 50_000)
     probe = probe_scene(geo, "clamp")
-    configs = [{"kind": "dam_break", "spacing": geo["spacing"], "width": geo["width"],
-                "tank": geo["tank"], "dt": probe["dt_s"], "steps": steps},
+    dam = {"kind": "dam_break", "spacing": geo["spacing"], "width": geo["width"],
+           "tank": geo["tank"], "dt": probe["dt_s"], "steps": steps}
+    configs = [dam, {**dam, "walls": "particles", "support_ratio": 2.0},
                {"kind": "scene", "scene": "telescopic_box_2d" if quick else
                 "telescopic_box_3d", "steps": steps}]
     results = []

@@ -78,6 +78,19 @@ def _check_without_references(data, tmp_path):
     assert (tmp_path / "no_references.png").stat().st_size > 0
 
 
+def test_skin_quick(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "benchmarks", "skin", "--quick", "--out",
+                        str(tmp_path)], cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    data = json.loads((tmp_path / "skin.json").read_text())
+    for rows in data["results"].values():
+        assert [row["skin"] for row in rows] == [0.0, 0.05, 0.1, 0.2]
+        assert rows[0]["speed_up"] == 1.0 and rows[0]["steps_per_build"] == 1.0
+        entries = [row["list_entries_per_fluid_particle"] for row in rows]
+        assert entries == sorted(entries)  # a wider skin never lists fewer pairs
+    assert (tmp_path / "skin.png").stat().st_size > 0
+
+
 def test_scaling_memory_and_profile_quick(tmp_path):
     for study in ("scaling", "memory", "profile"):
         r = subprocess.run([sys.executable, "-m", "benchmarks", study, "--quick", "--out",
@@ -96,7 +109,9 @@ def test_scaling_memory_and_profile_quick(tmp_path):
     for p in memory["results"]["points"]:
         assert p["peak_rss_bytes"] >= p["peak_rss_after_import_bytes"] > 0
     profile = json.loads((tmp_path / "profile.json").read_text())["results"]
-    assert [r["label"] for r in profile] == ["3D dam break, clamp walls", "telescopic_box_2d"]
+    assert [r["label"] for r in profile] == [
+        "3D dam break, clamp walls", "3D dam break, boundary particles, support 2 l",
+        "telescopic_box_2d"]
     for r in profile:  # every stage of the plan was timed, and the step took time
         assert r["stage_seconds"] and all(v >= 0 for v in r["stage_seconds"].values())
         assert sum(r["stage_seconds"].values()) > 0

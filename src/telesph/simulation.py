@@ -111,7 +111,8 @@ class Simulation:
         state["clock"] = np.array([self.t, self.dt], dtype=np.float64)
         state["counters"] = np.array([self.step_count, self.particles._next_pid,
                                       int(self.warned_dt), self.builds,
-                                      int(self.list_generation == self.particles.generation)],
+                                      int(self.skin > 0 and self.list_generation
+                                          == self.particles.generation)],
                                      dtype=np.int64)
         state["taps"] = np.array([[e.t_last, e.travelled, e.emitted] for e in self.emitters],
                                  dtype=np.float64).reshape(-1, 3)
