@@ -18,12 +18,15 @@ import numpy as np
 
 from telesph import Simulation, scenes
 
+from ._pysph_dam_break import clustered_front
 from .common import Timer, at_most
 
 NAME = "dam_break"
 A = 0.4  # column width, m
 G = 9.81
 T_MAX = 3.0
+REFERENCE_WIDTH = 1.0  # PySPH dam_break_2d column width, m
+NEIGHBOURS = 3  # fluid neighbours within the support radius for the clustered front
 DATA = Path(__file__).resolve().parent / "data" / "martin_moyce_1952.csv"
 
 
@@ -33,56 +36,129 @@ def experiment() -> tuple[np.ndarray, np.ndarray]:
     return data[:, 0], data[:, 1]
 
 
-def front(cells: int) -> dict:
-    """Run the collapse with ``cells`` particles across the column; (T, Z) series."""
+def front(cells: int, walls: str = "free_slip", material: dict | None = None,
+          **solver) -> dict:
+    """Run the collapse with ``cells`` particles across the column; (T, Z) series.
+
+    ``walls``, ``material`` (Material fields) and ``solver`` (Solver fields)
+    change the scene, for the sensitivity runs; the case runs the defaults.
+    ``Z`` is the furthest particle plus half a spacing, ``Z_clustered`` the
+    furthest one with at least :data:`NEIGHBOURS` fluid neighbours within the
+    support radius, plus half a spacing.
+    """
     spacing = A / cells
-    sc = scenes.dam_break(dim=2, spacing=spacing, width=A, tank=6.0 * A, walls="free_slip")
+    sc = scenes.dam_break(dim=2, spacing=spacing, width=A, tank=6.0 * A, walls=walls, **solver)
+    for key, value in (material or {}).items():
+        setattr(sc.material, key, value)
     sim = Simulation(sc)
     scale = math.sqrt(2 * G / A)
     t_end = T_MAX / scale * 1.05
-    T, Z = [0.0], [1.0]
+    T, Z, Zc = [0.0], [1.0], [1.0]
     with Timer() as clock:
         while sim.t < t_end:
             sim.run(steps=10)
-            x = sim.particles.x[sim.fluid()][:, 0]
+            x = sim.particles.x[sim.fluid()][:, :2]
             T.append(sim.t * scale)
-            Z.append((x.max() + 0.5 * spacing) / A)
+            Z.append((x[:, 0].max() + 0.5 * spacing) / A)
+            Zc.append((clustered_front(x, sim.k.h, NEIGHBOURS) + 0.5 * spacing) / A)
     return {"cells": cells, "spacing": spacing, "T": np.array(T), "Z": np.array(Z),
-            "particles": int(sim.fluid().sum()), "steps": sim.step_count,
-            "wall_s": clock.seconds}
+            "Z_clustered": np.array(Zc), "particles": int(sim.fluid().sum()),
+            "steps": sim.step_count, "wall_s": clock.seconds}
+
+
+def rms_error(T, Z, t_exp: np.ndarray, z_exp: np.ndarray) -> float:
+    """RMS of Z(T) interpolated at the experiment's T <= T_MAX minus its Z."""
+    keep = t_exp <= T_MAX
+    return float(np.sqrt(np.mean((np.interp(t_exp[keep], T, Z) - z_exp[keep]) ** 2)))
+
+
+def reference(cells_list) -> dict:
+    """PySPH's own 2D dam break at a/l = ``cells`` (its 1 m column, dx = 1 m / cells).
+
+    Run by :mod:`validation._pysph_dam_break` in a subprocess, single-threaded;
+    ``{"skipped": why}`` when PySPH is not installed. Unchecked: its RMS errors
+    go into the checks' notes and its fronts into the plot.
+    """
+    from benchmarks.throughput import WorkerError, reference_status, run_worker
+
+    if not reference_status()["PySPH"]["installed"]:
+        return {"skipped": "PySPH is not installed (pip install -e .[reference])"}
+    t_exp, z_exp = experiment()
+    runs = []
+    for cells in cells_list:
+        dx = REFERENCE_WIDTH / cells
+        cfg = {"dx": dx, "t_end": 1.05 * T_MAX / math.sqrt(2 * G / (REFERENCE_WIDTH + dx))}
+        try:
+            r = run_worker(cfg, {"OMP_NUM_THREADS": "1"}, module="validation._pysph_dam_break")
+        except WorkerError as exc:
+            return {"skipped": f"PySPH failed at a/l = {cells}: {str(exc)[:300]}"}
+        r["cells"] = cells
+        for conv in ("lattice", "nominal"):
+            c = r[conv]
+            c["rms"] = rms_error(c["T"], c["Z"], t_exp, z_exp)
+            c["rms_clustered"] = rms_error(c["T"], c["Z_clustered"], t_exp, z_exp)
+        runs.append(r)
+    return {"code": "PySPH", "runs": runs}
+
+
+def reference_note(ref: dict, cells: int) -> str:
+    """The reference code's RMS errors at a/l = ``cells`` for a check's note."""
+    if "skipped" in ref:
+        return f"no reference run: {ref['skipped']}"
+    r = next(r for r in ref["runs"] if r["cells"] == cells)
+    return (f"PySPH dam_break_2d at a/l = {cells} (unchecked): RMS {r['lattice']['rms']:.3f} "
+            f"over its lattice width {r['lattice_width_m']:.4g} m, "
+            f"{r['nominal']['rms']:.3f} over its nominal 1 m")
 
 
 def run(out, quick: bool) -> tuple[list, dict]:
-    """Two resolutions; RMS front error for T <= 3 against the experiment."""
+    """Two resolutions; RMS front error for T <= 3 against the experiment.
+
+    In the full mode PySPH's own dam break runs at the same two a/l, when it
+    is installed (about a minute), for comparison (unchecked).
+    """
     t_exp, z_exp = experiment()
-    keep = t_exp <= T_MAX
+    resolutions = (10, 20) if quick else (20, 40)
+    ref = ({"skipped": "the reference code runs only in the full mode"} if quick
+           else reference(resolutions))
     runs, checks = [], []
-    for cells in ((10, 20) if quick else (20, 40)):
+    for cells in resolutions:
         r = front(cells)
-        z_sim = np.interp(t_exp[keep], r["T"], r["Z"])
-        r["rms"] = float(np.sqrt(np.mean((z_sim - z_exp[keep]) ** 2)))
+        r["rms"] = rms_error(r["T"], r["Z"], t_exp, z_exp)
+        r["rms_clustered"] = rms_error(r["T"], r["Z_clustered"], t_exp, z_exp)
         runs.append(r)
+        note = (f"front of the particles with at least {NEIGHBOURS} fluid neighbours in the "
+                f"support (unchecked): RMS {r['rms_clustered']:.3f}; {reference_note(ref, cells)}")
         checks.append(at_most(NAME, f"front RMS error Z, T <= 3, a/l = {cells}", r["rms"], 0.25,
+                              note=note,
                               params={k: r[k] for k in ("spacing", "particles", "steps",
                                                         "wall_s")}))
-    return checks, {"runs": runs, "experiment": {"T": t_exp, "Z": z_exp},
+    return checks, {"runs": runs, "experiment": {"T": t_exp, "Z": z_exp}, "reference": ref,
                     "particles": sum(r["particles"] for r in runs)}
 
 
 def plot(series: dict, path) -> None:
-    """Z against T for each resolution with Martin & Moyce's points."""
+    """Z against T for each resolution with Martin & Moyce's points (and PySPH's fronts)."""
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(5.5, 4))
     e = series["experiment"]
     ax.plot(e["T"], e["Z"], "ks", ms=5, mfc="none", label="Martin & Moyce (1952)")
-    for r in series["runs"]:
-        ax.plot(r["T"], r["Z"], "-", label=f"telesph a/l = {r['cells']} (RMS {r['rms']:.2f})")
+    ref = {r["cells"]: r for r in series.get("reference", {}).get("runs", [])}
+    for k, r in enumerate(series["runs"]):
+        colour = f"C{k}"
+        ax.plot(r["T"], r["Z"], "-", color=colour,
+                label=f"telesph a/l = {r['cells']} (RMS {r['rms']:.2f})")
+        p = ref.get(r["cells"])
+        if p is not None:
+            c = p["lattice"]
+            ax.plot(c["T"], c["Z"], "--", color=colour,
+                    label=f"PySPH a/l = {r['cells']} (RMS {c['rms']:.2f})")
     ax.set_xlim(0, 3.5)
     ax.set_ylim(1, 5)
     ax.set_xlabel("T = t sqrt(2g/a)")
     ax.set_ylabel("Z = x / a")
-    ax.legend()
+    ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
