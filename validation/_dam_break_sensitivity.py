@@ -1,0 +1,76 @@
+"""``python -m validation._dam_break_sensitivity [OUT.json]``: the dam break front vs choices.
+
+Runs :func:`validation.dam_break.front` (single-threaded) at a/l = 20 and 40
+for each variant of :data:`VARIANTS` (walls, kernel and support, viscosity,
+EOS) and prints the RMS error against Martin & Moyce for T <= 3 of the
+furthest-particle front (the case's check) and of the clustered front
+(particles with at least 3 fluid neighbours in the support), and Z at T = 3.
+With PySPH installed, also PySPH's own dam break at a/l = 20 for its
+artificial viscosity alpha = 0.02, 0.1 (its default) and 0.3. Not part of
+the suite (about two minutes); it backs the cause stated in
+:mod:`validation.dam_break`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+
+import numpy as np
+
+from .dam_break import REFERENCE_WIDTH, T_MAX, G, experiment, front, rms_error
+
+VARIANTS: dict[str, dict] = {
+    "base (free_slip, muller 1.5 l, linear, nu 1e-4)": {},
+    "walls clamp": {"walls": "clamp"},
+    "walls particles": {"walls": "particles"},
+    "cubic_spline 2 l": {"kernel": "cubic_spline", "support_ratio": 2.0},
+    "nu 0": {"material": {"viscosity": 0.0}},
+    "nu 1e-3": {"material": {"viscosity": 1e-3}},
+    "nu 1e-2": {"material": {"viscosity": 1e-2}},
+    "tait gamma 7": {"material": {"eos": "tait", "gamma": 7.0}},
+    "cubic_spline 2 l, particles, tait": {"walls": "particles", "kernel": "cubic_spline",
+                                           "support_ratio": 2.0, "material": {"eos": "tait"}},
+}
+PYSPH_ALPHA = (0.02, 0.1, 0.3)
+
+
+def main(argv: list[str]) -> int:
+    t_exp, z_exp = experiment()
+    rows = []
+    for name, kw in VARIANTS.items():
+        for cells in (20, 40):
+            r = front(cells, threads=1, **kw)
+            row = {"code": "telesph", "variant": name, "cells": cells,
+                   "rms": rms_error(r["T"], r["Z"], t_exp, z_exp),
+                   "rms_clustered": rms_error(r["T"], r["Z_clustered"], t_exp, z_exp),
+                   "Z_T3": float(np.interp(3.0, r["T"], r["Z"]))}
+            rows.append(row)
+            print(f"telesph {name:<50} a/l = {cells}: RMS {row['rms']:.3f}, clustered "
+                  f"{row['rms_clustered']:.3f}, Z(T = 3) {row['Z_T3']:.2f}", flush=True)
+    from benchmarks.throughput import reference_status, run_worker
+
+    if reference_status()["PySPH"]["installed"]:
+        dx = REFERENCE_WIDTH / 20
+        for alpha in PYSPH_ALPHA:
+            cfg = {"dx": dx, "t_end": 1.05 * T_MAX / math.sqrt(2 * G / (REFERENCE_WIDTH + dx)),
+                   "options": ["--alpha", alpha]}
+            p = run_worker(cfg, {"OMP_NUM_THREADS": "1"}, module="validation._pysph_dam_break")
+            c = p["lattice"]
+            row = {"code": "PySPH", "variant": f"alpha {alpha}", "cells": 20,
+                   "rms": rms_error(c["T"], c["Z"], t_exp, z_exp),
+                   "rms_clustered": rms_error(c["T"], c["Z_clustered"], t_exp, z_exp),
+                   "rms_nominal": rms_error(p["nominal"]["T"], p["nominal"]["Z"], t_exp, z_exp)}
+            rows.append(row)
+            print(f"PySPH alpha {alpha:<44} a/l = 20: RMS {row['rms']:.3f} (lattice width), "
+                  f"clustered {row['rms_clustered']:.3f}, nominal 1 m {row['rms_nominal']:.3f}",
+                  flush=True)
+    if argv:
+        with open(argv[0], "w", encoding="utf-8") as f:
+            json.dump(rows, f, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
