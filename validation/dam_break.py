@@ -7,6 +7,34 @@ T = t sqrt(2 g / a) and compared with their points for T <= 3, at two
 resolutions. Tolerance (stated here): RMS of Z_sim - Z_exp at most 0.25
 (about 10 % of the front position over that range; SPH dam breaks run ahead
 of the experiment early on, where the gate's removal slowed the real one).
+Unchecked, in each check's note: the RMS of the front of the particles with
+at least :data:`NEIGHBOURS` fluid neighbours in the support (an isolated
+droplet ahead does not count) and, in the full mode with PySPH installed,
+that of PySPH's own 2D dam break at the same a/l (plotted dashed; its tank
+is 4a long, so its front stops at the far wall at T ~ 2.9, after the last
+point compared, T = 2.55).
+
+Why it misses (measured with :mod:`validation._dam_break_sensitivity`; a/l =
+20 / 40, RMS): the lead is not telesph's alone. PySPH's example (Wendland
+quintic at 2 h = 2.6 dx, Tait gamma 7, c = 10 sqrt(2 g H), artificial
+viscosity alpha = 0.1, four layers of boundary particles) runs ahead too,
+0.19 / 0.25 over its lattice width (0.27 / 0.30 over its nominal 1 m), and
+its finer run is further ahead as well. In both codes the front is set by
+the dissipation: PySPH's RMS is 0.27 / 0.19 / 0.07 at alpha = 0.02 / 0.1 /
+0.3 (a/l = 20), telesph's 0.34 / 0.32 / 0.22 / 0.07 at nu = 0 / 1e-4 (the
+default) / 1e-3 / 1e-2 m^2/s; less of it (a finer lattice) moves the front
+further ahead, towards the inviscid one. Water's own viscosity at Martin &
+Moyce's scale (a = 57 mm, Re = sqrt(g a) a / nu ~ 4e4) cannot slow the
+front: the fits at nu = 1e-2 (Re ~ 80) or alpha = 0.3 are numerical
+dissipation standing in for what the model lacks (the literature names the
+gate's removal and the floor's friction; not measured here). Most of
+telesph's extra lead over PySPH goes with its small support
+(cubic spline at 2 l: 0.24 / 0.29) and droplets thrown ahead of the front
+(the clustered front: 0.17 / 0.32); Tait gamma 7 (0.40 / 0.42) and clamp
+walls (0.43 / 0.51, clustered 0.06 / 0.13) do not help, and telesph's
+boundary particles make it worse (0.65 / 0.86). Martin & Moyce's two
+column sizes differ by 0.06 (RMS of their a = 1.125 in series against the
+a = 2.25 in one used here, for T <= 3).
 """
 
 from __future__ import annotations
