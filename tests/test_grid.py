@@ -99,3 +99,21 @@ def test_cell_size_below_support_is_refused():
         BucketGrid(2, 0.1, cell_size=0.05)
     with pytest.raises(ValueError, match="reach"):
         BucketGrid(2, 0.1, reach=0)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("reach", [1, 2])
+def test_near_marks_every_particle_within_h_of_a_flagged_one(dim, reach):
+    """The wall particles that gather (extrapolated wall pressure) come from near()."""
+    rng = np.random.default_rng(3)
+    x = rng.random((1500, dim))
+    flag = x[:, 0] < 0.3  # a slab of "fluid"
+    x3 = as3(x)
+    grid = BucketGrid(dim, H, lo=np.zeros(3), hi=np.ones(3), reach=reach)
+    grid.assign(x3, len(x3))
+    near = grid.near(flag, np.zeros(len(x3), dtype=np.bool_))
+    dist = cKDTree(x[flag]).query(x)[0]
+    assert np.all(near[dist <= H])  # every particle within h of a flagged one
+    assert np.all(near[flag])
+    assert not np.all(near)  # and not simply everyone: far particles are left out
+    assert np.all(x[near, 0] < 0.3 + 2 * H + 1e-12)  # within the cells' reach

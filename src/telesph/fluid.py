@@ -3,8 +3,10 @@
 All loops gather over the CSR neighbour list (no write conflicts), so they
 run in parallel and give the same result at every thread count. Wall
 particles (phase < 0) are sources only: they lend their mass to the density
-sum and mirror the pressure and density of the particle they act on
-(Akinci et al. 2012), with zero velocity in the viscosity sum.
+sum and, in the pressure force, either mirror the pressure and density of the
+particle they act on (Akinci et al. 2012) or carry their own pressure
+extrapolated from the fluid around them (:func:`wall_pressure`, Adami et al.
+2012); they enter the viscosity sum at zero velocity.
 
 Modes, passed as small ints so that one compiled signature serves them all:
 
@@ -85,13 +87,67 @@ def pressure(rho, rho0, rho0_bb, phase, n, eos, stiffness, gamma, clamp, p, p_bb
             p_bb[i] = p[i]
 
 
+@njit(inline="always", cache=True)
+def _eos_density(p, rho0, eos, stiffness, gamma):
+    """The inverse of :func:`_eos` (without the clamp): the density at pressure p.
+
+    Floored at rho0 / 2 (a tension the EOS cannot reach otherwise), which keeps
+    p / rho^2 finite in the pressure force.
+    """
+    if eos == 0:
+        rho = rho0 + p / stiffness
+    else:
+        base = 1.0 + gamma * p / (rho0 * stiffness)
+        rho = rho0 * base ** (1.0 / gamma) if base > 0.0 else 0.0
+    return max(rho, 0.5 * rho0)
+
+
+@parallel_kernel
+def wall_pressure(x, rho, p, rho0, phase, n, nb_start, nb_index, kc, g, eos, stiffness, gamma,
+                  clamp, out_rho, out_p):
+    """Pressure (Pa) and density (kg/m^3) of every wall particle from its neighbours.
+
+    Adami, Hu & Adams 2012 (JCP 231, eq. 27) for static walls (a_w = 0):
+    p_w = (sum_f p_f W_wf + g . sum_f rho_f (x_w - x_f) W_wf) / sum_f W_wf over
+    the non-wall neighbours f (fluid and body particles), so that a wall under
+    a column at rest carries the pressure the column would have at its depth;
+    rho_w from the inverse EOS at the wall's rest density ``rho0``. ``clamp``
+    sets p_w >= 0, as for the fluid. A wall particle without such neighbours
+    (or without a neighbour list) gets p_w = 0, rho_w = rho0. The kernel is
+    the density kernel W; ``g`` is the gravity (3,) m/s^2.
+    """
+    for i in prange(n):
+        if phase[i] >= 0:
+            continue
+        sw = 0.0
+        sp = 0.0
+        sg = 0.0
+        for k in range(nb_start[i], nb_start[i + 1]):
+            j = nb_index[k]
+            if phase[j] < 0:
+                continue
+            rx = x[i, 0] - x[j, 0]
+            ry = x[i, 1] - x[j, 1]
+            rz = x[i, 2] - x[j, 2]
+            w = w_density(math.sqrt(rx * rx + ry * ry + rz * rz), kc)
+            sw += w
+            sp += p[j] * w
+            sg += rho[j] * (g[0] * rx + g[1] * ry + g[2] * rz) * w
+        pw = (sp + sg) / sw if sw > 0.0 else 0.0
+        if clamp and pw < 0.0:
+            pw = 0.0
+        out_p[i] = pw
+        out_rho[i] = _eos_density(pw, rho0[i], eos, stiffness, gamma)
+
+
 @parallel_kernel
 def pressure_viscosity_acceleration(x, v, m, rho, p, p_bb, phase, n, nb_start, nb_index, kc,
-                                    form, mu, wall_viscosity, body_pressure, a):
+                                    form, mu, wall_viscosity, wall_own, body_pressure, a):
     """Steps 7, 8 and the first half of 11: a_i = (f_press + f_vis) / rho_i, m/s^2.
 
     ``mu`` is the dynamic viscosity nu * rho0 (Pa s). Wall neighbours mirror
-    p_i and rho_i and, when ``wall_viscosity`` is set, act as no-slip
+    p_i and rho_i or, when ``wall_own`` is set, bring their own p and rho
+    (:func:`wall_pressure`); when ``wall_viscosity`` is set they act as no-slip
     particles at rest in the viscosity sum. A pair of body particles uses
     ``p_bb`` and feels pressure only when ``body_pressure[phase]`` is set for
     both bodies (int8 per phase); every other pair uses ``p``.
@@ -120,8 +176,8 @@ def pressure_viscosity_acceleration(x, v, m, rho, p, p_bb, phase, n, nb_start, n
             push = True
             if wall:
                 pi = p[i]
-                pj = pi
-                rhoj = rhoi
+                pj = p[j] if wall_own else pi
+                rhoj = rho[j] if wall_own else rhoi
             elif phase[i] > 0 and phase[j] > 0:
                 pi = p_bb[i]
                 pj = p_bb[j]

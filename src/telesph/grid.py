@@ -111,6 +111,41 @@ def _compact(n, cap, nb_start, padded, nb_index):
             nb_index[s + k] = padded[base + k]
 
 
+@parallel_kernel
+def _cells_holding(ncells, start, order, flag, holds):
+    """holds[c] = 1 when cell c holds a particle with ``flag`` set, else 0."""
+    for c in prange(ncells):
+        holds[c] = 0
+        for s in range(start[c], start[c + 1]):
+            if flag[order[s]]:
+                holds[c] = 1
+                break
+
+
+@parallel_kernel
+def _near_cells(n, cell, dims, reach, holds, out):
+    """out[i] = True when a cell within ``reach`` cells of particle i's holds[] is set."""
+    nx, ny, nz = dims[0], dims[1], dims[2]
+    for i in prange(n):
+        c = cell[i]
+        ix = c % nx
+        iy = (c // nx) % ny
+        iz = c // (nx * ny)
+        found = False
+        for jz in range(max(iz - reach, 0), min(iz + reach + 1, nz)):
+            for jy in range(max(iy - reach, 0), min(iy + reach + 1, ny)):
+                row = (jz * ny + jy) * nx
+                for jx in range(max(ix - reach, 0), min(ix + reach + 1, nx)):
+                    if holds[row + jx]:
+                        found = True
+                        break
+                if found:
+                    break
+            if found:
+                break
+        out[i] = found
+
+
 @serial_kernel
 def _prefix(n, nb_start):
     """Turn the counts in nb_start[1:n+1] into CSR offsets; returns the total."""
@@ -153,6 +188,7 @@ class BucketGrid:
         self.order = np.zeros(0, dtype=np.int64)
         self.start = np.zeros(1, dtype=np.int64)
         self._active = np.ones(0, dtype=np.bool_)
+        self._holds = np.zeros(0, dtype=np.int8)
         self.nb_start = np.zeros(1, dtype=np.int64)
         self.nb_index = np.zeros(0, dtype=np.int32)
         # neighbours are first written to rows of _cap slots per particle (one pass over the
@@ -240,6 +276,18 @@ class BucketGrid:
             self.nb_index = np.zeros(int(total * 1.25) + 16, dtype=np.int32)
         _compact(n, self._cap, self.nb_start, self._padded, self.nb_index)
         return self.nb_start[: n + 1], self.nb_index[:total]
+
+    def near(self, flag: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """Mark in ``out`` (bool, n) every bucketed particle that may lie within h of a
+        particle with ``flag`` set: those whose cell is within ``reach`` cells of a cell
+        holding one (a superset, exact for the search). Call after :meth:`assign`.
+        """
+        ncells = self.ncells
+        if self._holds.size < ncells:
+            self._holds = np.zeros(ncells, dtype=np.int8)
+        _cells_holding(ncells, self.start, self.order, flag, self._holds)
+        _near_cells(self.n, self.cell, self.dims, self.reach, self._holds, out)
+        return out[: self.n]
 
     def _all_active(self, n: int) -> np.ndarray:
         if self._active.size < n:

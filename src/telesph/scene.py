@@ -14,7 +14,7 @@ from dataclasses import MISSING, dataclass, field, fields
 
 from .fluid import DENSITY_MODES, EOS_MODES, PRESSURE_FORMS
 from .kernels import FAMILIES
-from .walls import WALL_MODELS
+from .walls import WALL_MODELS, WALL_PRESSURES
 
 
 class SceneError(ValueError):
@@ -72,6 +72,11 @@ class Walls:
     volume: str = key("lattice", doc="wall-particle volume: lattice (the fluid lattice site's) "
                       "or akinci (1 / sum of W over wall particles)", choices=("lattice", "akinci"))
     viscosity: bool = key(True, doc="wall particles enter the viscosity sum at rest (no-slip)")
+    pressure: str = key("mirror", doc="wall-particle pressure in the pressure force: mirror (the "
+                        "pressure and density of the particle it acts on, Akinci et al. 2012) or "
+                        "extrapolated (its own, from its fluid neighbours plus the hydrostatic "
+                        "term, Adami et al. 2012; walls.model = particles only)",
+                        choices=WALL_PRESSURES)
 
 
 @dataclass

@@ -254,6 +254,10 @@ def _cross_checks(scene: Scene) -> None:
                              f"{dom.lo[ax]:g} (m)")
     if not (scene.fluid or scene.body or scene.tap):
         raise SceneError("fluid", [], "at least one [[fluid]] block, [[body]] or [[tap]]")
+    if scene.walls.pressure != "mirror" and scene.walls.model != "particles":
+        raise SceneError("walls.pressure", scene.walls.pressure, "only with walls.model = "
+                         f"particles (is {scene.walls.model}): the other wall models have no "
+                         "wall particles; use mirror")
     _ = scene.spacing  # raises when no block gives it and solver.spacing is 0
     points = []
     for i, b in enumerate(scene.fluid):

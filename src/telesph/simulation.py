@@ -52,6 +52,10 @@ class Simulation:
                               else np.zeros(nb + 1, dtype=np.int8))
         self.corr = np.zeros((0, 3))  # collision corrections, grown as needed
         self.active = np.zeros(0, dtype=np.bool_)  # particles that get a neighbour list
+        self.near = np.zeros(0, dtype=np.bool_)  # particles near a fluid or body particle
+        # wall particles gather their own pressure (walls.pressure = extrapolated)
+        self.wall_lists = (scene.walls.model == "particles"
+                           and scene.walls.pressure == "extrapolated")
         self.stages: list[Stage] = plan(self)
         self.stage_seconds = {s.name: 0.0 for s in self.stages}  # wall time per stage
         self.t = 0.0

@@ -68,8 +68,14 @@ def _neighbours(sim: Simulation) -> None:
     P = sim.particles
     if sim.active.size < P.n:
         sim.active = np.zeros(P.capacity, dtype=np.bool_)
-    # wall particles are sources only: they need no list of their own
+    # wall particles are sources only: they need no list of their own, except with
+    # extrapolated wall pressure, where those that may reach a fluid or body particle gather
     active = np.greater_equal(P.arrays["phase"][: P.n], 0, out=sim.active[: P.n])
+    if sim.wall_lists:
+        if sim.near.size < P.n:
+            sim.near = np.zeros(P.capacity, dtype=np.bool_)
+        near = sim.grid.near(active, sim.near[: P.n])
+        np.logical_or(active, near, out=active)
     sim.nb_start, sim.nb_index = sim.grid.neighbours(P.arrays["x"], active)
 
 
@@ -112,12 +118,19 @@ def _pressure(sim: Simulation) -> None:
                    k.stiffness, k.gamma, k.clamp, A["p"], A["p_bb"])
 
 
+def _wall_pressure(sim: Simulation) -> None:
+    A, k = sim.particles.arrays, sim.k
+    fluid.wall_pressure(A["x"], A["rho"], A["p"], A["rho0"], A["phase"], sim.particles.n,
+                        sim.nb_start, sim.nb_index, k.kc, _gravity_now(sim), k.eos, k.stiffness,
+                        k.gamma, k.clamp, A["rho"], A["p"])
+
+
 def _forces(sim: Simulation) -> None:
     A, k = sim.particles.arrays, sim.k
     fluid.pressure_viscosity_acceleration(
         A["x"], A["v"], A["m"], A["rho"], A["p"], A["p_bb"], A["phase"], sim.particles.n,
         sim.nb_start, sim.nb_index, k.kc, k.pressure_form, k.mu, sim.scene.walls.viscosity,
-        sim.body_pressure, A["a"])
+        sim.wall_lists, sim.body_pressure, A["a"])
 
 
 def _springs(sim: Simulation) -> None:
@@ -148,11 +161,15 @@ def _collisions(sim: Simulation) -> None:
     sim.collision_loops, sim.collision_contacts = loops, contacts
 
 
+def _gravity_now(sim: Simulation) -> np.ndarray:
+    """Gravity (3,) m/s^2 at the current time, with the ramp."""
+    ramp = sim.scene.gravity_ramp
+    return sim.k.gravity if ramp <= 0 or sim.t >= ramp else sim.k.gravity * (sim.t / ramp)
+
+
 def _gravity(sim: Simulation) -> None:
     A = sim.particles.arrays
-    ramp = sim.scene.gravity_ramp
-    g = sim.k.gravity if ramp <= 0 or sim.t >= ramp else sim.k.gravity * (sim.t / ramp)
-    fluid.add_gravity(A["a"], A["phase"], A["pinned"], sim.particles.n, g)
+    fluid.add_gravity(A["a"], A["phase"], A["pinned"], sim.particles.n, _gravity_now(sim))
 
 
 def _time_step(sim: Simulation) -> None:
@@ -234,6 +251,11 @@ def plan(sim: Simulation) -> list[Stage]:
         Stage(f"pressure (4), {scene.material.eos} EOS"
               + (", p >= 0" if scene.material.clamp_negative else ""), (6,), ft, "always",
               _pressure),
+    ]
+    if sim.wall_lists:
+        stages.append(Stage("wall pressure extrapolated from the fluid (Adami 2012)", (6,), "W",
+                            "walls.pressure = extrapolated", _wall_pressure))
+    stages += [
         Stage(f"pressure force (5, {scene.solver.pressure_force}) + viscosity (6)", (7, 8), ft,
               "nu = 0: viscosity term skipped" if scene.material.viscosity == 0 else "always",
               _forces),

@@ -12,6 +12,11 @@ Three models:
   position correction. ``volume = "lattice"`` gives each the volume of a
   fluid lattice site (right for several layers); ``"akinci"`` uses
   V_b = 1 / sum_k W_bk over the wall particles (right for one layer).
+  ``pressure = "mirror"``: in the pressure force each wall particle takes the
+  pressure and density of the particle it acts on (Akinci et al. 2012);
+  ``"extrapolated"``: each gets its own, extrapolated from its fluid
+  neighbours with the hydrostatic term (Adami et al. 2012,
+  :func:`telesph.fluid.wall_pressure`).
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ from numba import prange
 from .parallel import parallel_kernel
 
 WALL_MODELS = ("clamp", "free_slip", "particles", "none")
+WALL_PRESSURES = ("mirror", "extrapolated")
 
 
 @parallel_kernel
