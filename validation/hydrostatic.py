@@ -1,21 +1,24 @@
 """Case 1: a water column at rest, pressure against rho0 g (H - z).
 
-A column fills a walled tank (1 m wide, 1 m deep) and settles under
-gravity. H is the measured free-surface height (the median over columns of
-the highest particle, plus half a spacing). Reported for each wall model
-(the paper's clamp, boundary particles), each equation of state (linear,
-Tait) and each pressure-force form (the paper's, which needs about twice
-the pressure, and the consistent one), with the cubic spline at h = 2.5 l
-in 2D and 2 l in 3D (:data:`RATIO`),
-plus the paper's own preset (poly6/spiky at 1.5 l, clamp walls, linear EOS,
-its force form): the relative L2 pressure error below the surface layer
-(one support radius), the density variation, and whether the column
-settled (kinetic energy under 1e-4 m g H).
+A column 1 m deep fills a walled tank (1 m wide in 2D, 0.5 m x 0.5 m in 3D,
+:data:`WIDTH`) and settles under gravity. H is the measured free-surface
+height (the median over columns of the highest particle, plus half a
+spacing). Reported in 2D for each wall model (the paper's clamp, boundary
+particles), each equation of state (linear, Tait) and each pressure-force
+form (the paper's, which needs about twice the pressure, and the consistent
+one), with the cubic spline at h = 2.5 l (:data:`RATIO`), plus the paper's
+own preset (poly6/spiky at 1.5 l, clamp walls, linear EOS, its force form):
+the relative L2 pressure error below the surface layer (one support radius),
+the density variation, and whether the column settled (kinetic energy under
+1e-4 m g H).
 
-Target (checked): boundary particles + Tait + consistent force, error at
+Target (checked): boundary particles whose pressure is extrapolated from
+the fluid (``walls.pressure = "extrapolated"``, :data:`WALL_PRESSURE`; the
+combinations above use the mirrored one) + Tait + consistent force, error at
 most 3 % and settled, in 2D (at the finest of three spacings, 0.05, 0.025
-and 0.0125 m; the coarser ones are reported in the check's note) and 3D;
-the target at the other support radius is run for comparison.
+and 0.0125 m) and 3D (at the finer of 0.05 and 0.025 m); the coarser
+spacings are reported in the check's note, and the target at the other
+support radius is run for comparison.
 """
 
 from __future__ import annotations
@@ -31,13 +34,26 @@ from .common import Timer, at_most
 NAME = "hydrostatic"
 G = 9.81
 TARGET = ("particles", "tait", "consistent")
-# Support radius of the cubic spline over the spacing, per dimension. In 2D 2.5, not 2.0: at
+# Support radius of the cubic spline over the spacing, per dimension. 2.5, not 2.0: at
 # h = 2 l the settled packing keeps a per-particle pressure scatter that does not fall with
-# resolution (L2 error 11.9 / 6.8 / 6.5 % at 0.05 / 0.025 / 0.0125 m), at h = 2.5 l it
-# converges (`python -m benchmarks tradeoff` found it). In 3D 2.5 measured worse at 0.05 m
-# (12.8 % against 9.4 %), so 3D keeps 2.0. The other radius is run for comparison.
-RATIO = {2: 2.5, 3: 2.0}
-OTHER_RATIO = {2: 2.0, 3: 2.5}
+# resolution (2D, mirrored wall pressure: L2 error 11.9 / 6.8 / 6.5 % at 0.05 / 0.025 /
+# 0.0125 m; 3D, extrapolated wall pressure, 0.5 m tank: 9.2 / 8.4 % at 0.05 / 0.025 m),
+# at h = 2.5 l it converges
+# (2D: `python -m benchmarks tradeoff` found it; 3D: 5.0 / 2.6 %). With mirrored wall
+# pressure 3D at 2.5 l was worse than at 2 l (12.8 % against 9.4 % at 0.05 m, 1 m tank).
+# The other radius is run for comparison.
+RATIO = {2: 2.5, 3: 2.5}
+OTHER_RATIO = {2: 2.0, 3: 2.0}
+# Wall-particle pressure of the target. In 3D the mirrored wall pressure (Akinci) leaves
+# the column 4-8 % too steep (fitted dp/dz 1.075 / 1.040 rho0 g at h = 2 l, 0.05 / 0.025 m,
+# 0.5 m tank) and the error at 8.7-9.8 % (h = 2 l: 9.1 / 8.7 % at 0.05 / 0.025 m; h = 2.5 l,
+# 0.025 m: 9.8 %); the extrapolated one (Adami et al. 2012) brings the slope to 1.00-1.02
+# and, at h = 2.5 l, the error to 5.0 / 2.6 % at 0.05 / 0.025 m (at h = 2 l: 9.2 / 8.4 %,
+# the settled packing's scatter). In 2D, at h = 2.5 l, it lowers the error from 6.5 / 2.2 /
+# 0.65 % to 2.5 / 1.3 / 0.57 % at 0.05 / 0.025 / 0.0125 m.
+WALL_PRESSURE = "extrapolated"
+# Tank width per dimension (m): 3D at 0.025 m in a 1 m tank would be 64k particles.
+WIDTH = {2: 1.0, 3: 0.5}
 
 
 def surface_height(x: np.ndarray, spacing: float) -> float:
@@ -50,12 +66,14 @@ def surface_height(x: np.ndarray, spacing: float) -> float:
 
 
 def settle(dim: int, walls: str, eos: str, form: str, kernel: str, ratio: float,
-           spacing: float, t_end: float, width: float = 1.0) -> dict:
+           spacing: float, t_end: float, width: float = 1.0,
+           wall_pressure: str = "mirror") -> dict:
     """Run one column (1 m deep, ``width`` m wide) to t_end and measure it; returns metrics
-    and the profile."""
+    and the profile. ``wall_pressure`` is ``walls.pressure`` (wall particles only)."""
     sc = scenes.hydrostatic(dim=dim, spacing=spacing, width=width, walls=walls, kernel=kernel,
                             support_ratio=ratio, pressure_force=form, t_end=t_end)
     sc.material.eos = eos
+    sc.walls.pressure = wall_pressure
     sim = Simulation(sc)
     with Timer() as clock:
         sim.run(t_end=t_end - 0.25)
@@ -79,11 +97,13 @@ def settle(dim: int, walls: str, eos: str, form: str, kernel: str, ratio: float,
     h = sim.k.h
     walls_hi = np.asarray(sc.domain.hi[:-1]) - h  # side walls, per horizontal axis
     inner = below & (z > h) & np.all((x[:, :-1] > h) & (x[:, :-1] < walls_hi), axis=1)
-    err_inner = float(np.sqrt(np.sum((p[inner] - ref[inner]) ** 2) / np.sum(ref[inner] ** 2)))
+    err_inner = (float(np.sqrt(np.sum((p[inner] - ref[inner]) ** 2) / np.sum(ref[inner] ** 2)))
+                 if inner.any() else float("nan"))  # none in a tank under 2 h wide (--quick)
     slope = float(-np.polyfit(z[below], p[below], 1)[0] / (rho0 * G))
     mass = float(P["m"][order][fluid].sum())
     return {"dim": dim, "walls": walls, "eos": eos, "form": form, "kernel": kernel,
-            "ratio": ratio, "spacing": spacing, "width": width, "H": H, "l2_error": err,
+            "ratio": ratio, "spacing": spacing, "width": width, "wall_pressure": wall_pressure,
+            "H": H, "l2_error": err,
             "l2_error_interior": err_inner, "slope_over_rho0_g": slope,
             "density_variation": float((rho[below].max() - rho[below].min()) / rho0),
             "mean_density_error": float(np.mean(np.abs(rho[below] / rho0 - 1))),
@@ -96,7 +116,8 @@ def run(out, quick: bool) -> tuple[list, dict]:
     """Every combination in 2D (and the target in 3D); checks on the target."""
     spacing2, spacing3 = (0.1, 0.1) if quick else (0.05, 0.05)
     t_end = 1.5 if quick else 3.0
-    finer = [] if quick else [0.025, 0.0125]  # the target again, finer (the checked run)
+    # the target again, finer (the finest is the checked run)
+    finer = {2: [] if quick else [0.025, 0.0125], 3: [] if quick else [0.025]}
     runs = []
     combos = itertools.product(("clamp", "particles"), ("linear", "tait"),
                                ("paper", "consistent"))
@@ -106,31 +127,40 @@ def run(out, quick: bool) -> tuple[list, dict]:
         runs.append(settle(2, walls, eos, form, "cubic_spline", RATIO[2], spacing2, t_end))
     if not quick:
         runs.append(settle(2, "clamp", "linear", "paper", "muller", 1.5, spacing2, t_end))
-    for spacing in finer:
-        runs.append(settle(2, *TARGET, "cubic_spline", RATIO[2], spacing, t_end))
-    runs.append(settle(3, *TARGET, "cubic_spline", RATIO[3], spacing3, 1.0 if quick else 3.0))
+
+    def target(dim, ratio, spacing, t):
+        return settle(dim, *TARGET, "cubic_spline", ratio, spacing, t, WIDTH[dim],
+                      WALL_PRESSURE)
+
+    for spacing in [spacing2] + finer[2]:
+        runs.append(target(2, RATIO[2], spacing, t_end))
+    for spacing in [spacing3] + finer[3]:
+        runs.append(target(3, RATIO[3], spacing, 1.0 if quick else 3.0))
     if not quick:  # the other support radius, for comparison (not checked)
-        runs.append(settle(2, *TARGET, "cubic_spline", OTHER_RATIO[2], spacing2, t_end))
-        runs.append(settle(3, *TARGET, "cubic_spline", OTHER_RATIO[3], spacing3, t_end))
+        runs.append(target(2, OTHER_RATIO[2], spacing2, t_end))
+        runs.append(target(3, OTHER_RATIO[3], spacing3, t_end))
     checks = []
-    checked = {2: min(finer + [spacing2]), 3: spacing3}
+    checked = {2: min(finer[2] + [spacing2]), 3: min(finer[3] + [spacing3])}
+
+    def is_target(q):
+        return ((q["walls"], q["eos"], q["form"]) == TARGET and q["kernel"] == "cubic_spline"
+                and q["wall_pressure"] == WALL_PRESSURE)
+
     for r in runs:
-        if ((r["walls"], r["eos"], r["form"]) == TARGET and r["kernel"] == "cubic_spline"
-                and r["ratio"] == RATIO[r["dim"]] and r["spacing"] == checked[r["dim"]]):
-            params = {k: r[k] for k in ("dim", "spacing", "ratio", "particles", "steps",
-                                        "wall_s")}
+        if is_target(r) and r["ratio"] == RATIO[r["dim"]] and r["spacing"] == checked[r["dim"]]:
+            params = {k: r[k] for k in ("dim", "spacing", "ratio", "width", "wall_pressure",
+                                        "particles", "steps", "wall_s")}
 
             def trend(ratio, dim=r["dim"]):
                 return ", ".join(f"{q['spacing']:g} m: {q['l2_error']:.4f}" for q in runs
-                                 if q["dim"] == dim and (q["walls"], q["eos"], q["form"])
-                                 == TARGET and q["kernel"] == "cubic_spline"
-                                 and q["ratio"] == ratio)
+                                 if q["dim"] == dim and is_target(q) and q["ratio"] == ratio)
             ratio, other = RATIO[r["dim"]], OTHER_RATIO[r["dim"]]
             compare = trend(other)
             checks.append(at_most(NAME, f"{r['dim']}D particles+tait+consistent: L2 pressure "
                                   "error", r["l2_error"], 0.03, params=params,
                                   note=f"per particle, time-averaged, cubic spline at h = "
-                                  f"{ratio:g} l; by spacing: {trend(ratio)}"
+                                  f"{ratio:g} l, {r['wall_pressure']} wall pressure, "
+                                  f"{r['width']:g} m tank; by spacing: {trend(ratio)}"
                                   + (f" (at h = {other:g} l: {compare})" if compare else "")
                                   + f"; away from the walls: {r['l2_error_interior']:.4f}; "
                                   f"fitted dp/dz = {r['slope_over_rho0_g']:.4f} rho0 g"))
@@ -154,7 +184,8 @@ def plot(series: dict, path) -> None:
         d = np.linspace(0, depth.max(), 10)
         ax.plot(r["p_ref_slope"] * d / 1e3, d, "k-", lw=1)
         ax.invert_yaxis()
-        ax.set_title(f"{r['dim']}D {r['walls']}, {r['eos']}, {r['form']}\n{r['kernel']} "
+        walls = r["walls"] + (" (extrap.)" if r.get("wall_pressure") == "extrapolated" else "")
+        ax.set_title(f"{r['dim']}D {walls}, {r['eos']}, {r['form']}\n{r['kernel']} "
                      f"{r['ratio']:g}l: err {100 * r['l2_error']:.1f} %", fontsize=8)
         ax.set_xlabel("p (kPa)")
         ax.set_ylabel("depth H - z (m)")
