@@ -90,3 +90,14 @@ def test_extrapolated_floor_holds_the_bottom_layer_up_and_mirroring_does_not(dim
     # the cubic spline at h = 2 l: lattice gradient sum 1.01 (2D) / 1.02 (3D)
     np.testing.assert_allclose(az["extrapolated"], 1.0, atol=0.03)
     assert np.all(az["mirror"] < 0.6)  # the mirrored floor carries about half of it
+
+
+def test_the_wall_pressure_stage_runs_only_when_the_switch_is_on():
+    names = {}
+    for mode in ("mirror", "extrapolated"):
+        sc = scenes.hydrostatic(dim=2, spacing=0.1, width=0.4, depth=0.4, walls="particles")
+        sc.walls.pressure = mode
+        names[mode] = [s.name for s in Simulation(sc).stages]
+    assert not any("wall pressure" in n for n in names["mirror"])
+    assert sum("wall pressure" in n for n in names["extrapolated"]) == 1
+    assert len(names["extrapolated"]) == len(names["mirror"]) + 1

@@ -253,7 +253,7 @@ def plan(sim: Simulation) -> list[Stage]:
               _pressure),
     ]
     if sim.wall_lists:
-        stages.append(Stage("wall pressure extrapolated from the fluid (Adami 2012)", (6,), "W",
+        stages.append(Stage("wall pressure from fluid (Adami)", (6,), "W",
                             "walls.pressure = extrapolated", _wall_pressure))
     stages += [
         Stage(f"pressure force (5, {scene.solver.pressure_force}) + viscosity (6)", (7, 8), ft,
