@@ -1,6 +1,7 @@
 """Neighbour lists with a skin (solver.skin): exact, rebuilt only when needed, resumable."""
 
 import numpy as np
+import pytest
 from scipy.spatial import cKDTree
 
 from telesph import PHASE_FLUID, Simulation, scenes
@@ -56,10 +57,13 @@ def test_added_particles_force_a_new_build():
     assert pairs_within_h(sim) == true_pairs(sim)
 
 
-def test_a_skin_changes_the_motion_by_round_off_only():
+@pytest.mark.parametrize("wall_pressure", ["mirror", "extrapolated"])
+def test_a_skin_changes_the_motion_by_round_off_only(wall_pressure):
     runs = []
     for skin in (0.0, SKIN):
-        sim = Simulation(dam(skin=skin))
+        scene = dam(skin=skin)
+        scene.walls.pressure = wall_pressure  # extrapolated: the walls get lists too
+        sim = Simulation(scene)
         sim.run(steps=300)
         order = np.argsort(sim.particles["pid"])
         runs.append(sim.particles.x[order].astype(float))
