@@ -101,3 +101,37 @@ def test_the_wall_pressure_stage_runs_only_when_the_switch_is_on():
     assert not any("wall pressure" in n for n in names["mirror"])
     assert sum("wall pressure" in n for n in names["extrapolated"]) == 1
     assert len(names["extrapolated"]) == len(names["mirror"]) + 1
+
+
+@pytest.mark.parametrize("backstop", [False, True])
+def test_backstop_keeps_a_fast_particle_from_passing_the_wall_layers(backstop):
+    """One fluid particle shot at the floor at 19 m/s, alone (so its pressure is clamped at
+    zero and the wall particles barely push): without the backstop it goes through the
+    layers; with it, it stops on the first layer's plane with no downward velocity."""
+    sc = scenes.hydrostatic(dim=2, spacing=0.05, width=0.4, depth=0.2, walls="particles",
+                            dt=2e-4, max_speed=100.0)  # (the sound speed is 19.8 m/s)
+    sc.walls.backstop = backstop
+    sim = Simulation(sc)
+    P = sim.particles
+    f = np.flatnonzero(P["phase"] == 0)
+    keep = np.concatenate([np.flatnonzero(P["phase"] != 0), f[:1]])
+    P.keep(keep)
+    i = int(np.flatnonzero(P["phase"] == 0)[0])
+    P.x[i] = (0.2, 0.1)
+    P.v[i] = (0.0, -19.0)
+    sim.run(steps=150)  # 0.03 s: 0.3 m of travel at the launch speed
+    i = int(np.flatnonzero(P["phase"] == 0)[0])
+    first_layer = -0.5 * sc.fluid[0].spacing
+    if backstop:
+        assert P.x[i, 1] >= first_layer - 1e-12
+        assert P.v[i, 1] >= 0.0
+    else:
+        assert P.x[i, 1] < first_layer  # through the layers
+
+
+def test_backstop_off_needs_wall_particles():
+    from telesph import scenefile
+    from telesph.scene import SceneError
+
+    with pytest.raises(SceneError, match="walls.backstop"):
+        scenefile.load("dam_break_2d", ["walls.backstop=false"])

@@ -77,6 +77,10 @@ class Walls:
                         "extrapolated (its own, from its fluid neighbours plus the hydrostatic "
                         "term, Adami et al. 2012; walls.model = particles only)",
                         choices=WALL_PRESSURES)
+    backstop: bool = key(True, doc="particles only: a fluid or body particle that passes the "
+                         "first layer of wall particles is put back on it with its outward "
+                         "normal velocity removed (the pressure alone lets fast or isolated "
+                         "particles through the layers); false: the pure boundary-particle model")
 
 
 @dataclass

@@ -254,6 +254,9 @@ def _cross_checks(scene: Scene) -> None:
                              f"{dom.lo[ax]:g} (m)")
     if not (scene.fluid or scene.body or scene.tap):
         raise SceneError("fluid", [], "at least one [[fluid]] block, [[body]] or [[tap]]")
+    if not scene.walls.backstop and scene.walls.model != "particles":
+        raise SceneError("walls.backstop", False, "only with walls.model = particles (is "
+                         f"{scene.walls.model}): the other wall models have no wall particles")
     if scene.walls.pressure != "mirror" and scene.walls.model != "particles":
         raise SceneError("walls.pressure", scene.walls.pressure, "only with walls.model = "
                          f"particles (is {scene.walls.model}): the other wall models have no "

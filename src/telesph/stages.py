@@ -252,6 +252,13 @@ def _walls(sim: Simulation) -> None:
                        k.box_hi, k.dim, sim.scene.walls.model == "free_slip")
 
 
+def _backstop(sim: Simulation) -> None:
+    A, k = sim.particles.arrays, sim.k
+    half = 0.5 * k.spacing  # the first wall layer lies half a spacing outside each face
+    walls.clamp_to_box(A["x"], A["v"], A["phase"], A["pinned"], sim.particles.n,
+                       k.box_lo - half, k.box_hi + half, k.dim, True)
+
+
 def plan(sim: Simulation) -> list[Stage]:
     """The stages this simulation's scene needs, in the paper's step order."""
     scene = sim.scene
@@ -309,4 +316,7 @@ def plan(sim: Simulation) -> list[Stage]:
     if scene.walls.model in ("clamp", "free_slip"):
         stages.append(Stage(f"box walls ({scene.walls.model})", (15,), ft,
                             f"walls.model = {scene.walls.model}", _walls))
+    if wall_particles and scene.walls.backstop:
+        stages.append(Stage("wall backstop (free-slip at the first wall layer)", (15,), ft,
+                            "walls.backstop", _backstop))
     return stages
