@@ -60,3 +60,20 @@ def test_a_run_of_some_cases_keeps_the_others_latest_entries():
     quick = {"quick": True, "cases": {}, "checks": []}
     keep_others(quick, old, ["b"])  # quick and full results never mix
     assert quick["cases"] == {} and quick["checks"] == []
+
+
+def test_dam_break_quick_writes_the_front_as_csv(tmp_path):
+    import csv
+
+    r = subprocess.run([sys.executable, "-m", "validation", "dam_break", "--quick", "--out",
+                        str(tmp_path)], cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert r.returncode in (0, 1), r.stderr[-3000:]
+    with open(tmp_path / "dam_break_front.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert {row["a_over_l"] for row in rows} == {"10", "20"}  # the quick resolutions
+    for cells in ("10", "20"):
+        T = [float(row["T"]) for row in rows if row["a_over_l"] == cells]
+        Z = [float(row["Z"]) for row in rows if row["a_over_l"] == cells]
+        assert T[0] == 0.0 and Z[0] == 1.0 and T[-1] >= 3.0
+        # the front moves out, slower than the shallow-water (Ritter) bound Z = 1 + 2 T
+        assert Z[-1] > 2.0 and all(z <= 1.0 + 2.0 * t + 0.1 for t, z in zip(T, Z, strict=True))

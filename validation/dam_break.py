@@ -7,7 +7,8 @@ T = t sqrt(2 g / a) and compared with their points for T <= 3, at two
 resolutions. Tolerance (stated here): RMS of Z_sim - Z_exp at most 0.25
 (about 10 % of the front position over that range; SPH dam breaks run ahead
 of the experiment early on, where the gate's removal slowed the real one).
-Unchecked, in each check's note: the RMS of the front of the particles with
+The fronts are written to ``DIR/dam_break_front.csv`` (code, a/l, T, Z,
+Z_clustered). Unchecked, in each check's note: the RMS of the front of the particles with
 at least :data:`NEIGHBOURS` fluid neighbours in the support (an isolated
 droplet ahead does not count) and, in the full mode with PySPH installed,
 that of PySPH's own 2D dam break at the same a/l (plotted dashed; its tank
@@ -161,8 +162,30 @@ def run(out, quick: bool) -> tuple[list, dict]:
                               note=note,
                               params={k: r[k] for k in ("spacing", "particles", "steps",
                                                         "wall_s")}))
+    write_fronts(Path(out) / f"{NAME}_front.csv", runs, ref)
     return checks, {"runs": runs, "experiment": {"T": t_exp, "Z": z_exp}, "reference": ref,
                     "particles": sum(r["particles"] for r in runs)}
+
+
+def write_fronts(path: Path, runs: list[dict], ref: dict) -> None:
+    """The surge fronts as CSV in Martin & Moyce's form: one row per (code, a/l, sample)
+    with T, Z (furthest particle) and Z_clustered (>= NEIGHBOURS neighbours)."""
+    import csv
+
+    rows = [("telesph", r["cells"], T, Z, Zc)
+            for r in runs for T, Z, Zc in zip(r["T"], r["Z"], r["Z_clustered"], strict=True)]
+    for r in ref.get("runs", []):
+        c = r["lattice"]
+        rows += [("PySPH", r["cells"], T, Z, Zc)
+                 for T, Z, Zc in zip(c["T"], c["Z"], c["Z_clustered"], strict=True)]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".csv.tmp")
+    with open(tmp, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["code", "a_over_l", "T", "Z", "Z_clustered"])
+        w.writerows((code, cells, f"{T:.6g}", f"{Z:.6g}", f"{Zc:.6g}")
+                    for code, cells, T, Z, Zc in rows)
+    tmp.replace(path)
 
 
 def plot(series: dict, path) -> None:
