@@ -13,12 +13,13 @@ the suite (about two minutes); it backs the cause stated in
 
 from __future__ import annotations
 
-import json
 import math
 import sys
+from pathlib import Path
 
 import numpy as np
 
+from .common import provenance_block, write_json
 from .dam_break import REFERENCE_WIDTH, T_MAX, G, experiment, front, rms_error
 
 VARIANTS: dict[str, dict] = {
@@ -67,8 +68,11 @@ def main(argv: list[str]) -> int:
                   f"clustered {row['rms_clustered']:.3f}, nominal 1 m {row['rms_nominal']:.3f}",
                   flush=True)
     if argv:
-        with open(argv[0], "w", encoding="utf-8") as f:
-            json.dump(rows, f, indent=1)
+        write_json(Path(argv[0]), {**provenance_block(), "threads": 1,
+                                   "parameters": {"variants": VARIANTS, "cells": [20, 40],
+                                                  "pysph_alpha": list(PYSPH_ALPHA),
+                                                  "t_max": T_MAX},
+                                   "rows": rows})
     return 0
 
 
