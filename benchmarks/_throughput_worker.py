@@ -19,6 +19,7 @@ is fluid particles x steps / ``timed_s``; ``peak_rss_bytes`` the process's
 peak resident memory at the end (``peak_rss_after_import_bytes`` after the
 imports); ``precision`` (optional in the JSON) picks float64 or float32,
 ``support_ratio`` (optional) the kernel support h / l (default the scene's);
+``kernel`` (optional) the kernel family (default the scene's);
 ``cpu_s`` is the process CPU time (all threads, s) of the timed steps. Nothing is written to disk.
 """
 
@@ -103,7 +104,8 @@ def measure(cfg: dict) -> dict:
                                  threads=cfg["threads"],
                                  precision=cfg.get("precision", "float64"),
                                  **({"support_ratio": cfg["support_ratio"]}
-                                    if cfg.get("support_ratio") else {}))
+                                    if cfg.get("support_ratio") else {}),
+                                 **({"kernel": cfg["kernel"]} if cfg.get("kernel") else {}))
         sim = Simulation(scene)
         setup_s = time.perf_counter() - t0
 

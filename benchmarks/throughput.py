@@ -270,7 +270,7 @@ def _redo_busy(r: dict, attempt: int, label: str, what: str, discarded: list,
 
 def _base_entry(c: dict) -> dict:
     return {"name": c["name"], "code": c["code"], "walls": c["walls"], "threads": c["threads"],
-            "support_in_spacings": c["support"]}
+            "support_in_spacings": c["support"], "kernel_variant": c.get("kernel")}
 
 
 def summarise(c: dict, runs: list[dict]) -> dict:
@@ -324,6 +324,7 @@ def ratios(summaries: list[dict]) -> list[dict]:
             a, b = _rate(t), _rate(ref)
             out.append({"telesph": t["name"], "reference": ref["name"],
                         "reference_code": ref["code"], "walls": t["walls"],
+                        "kernel_variant": t.get("kernel_variant"),
                         "support_in_spacings": t["support_in_spacings"],
                         "matched_support": t["support_in_spacings"] == ref["support_in_spacings"],
                         "threads": t["threads"],
@@ -341,11 +342,13 @@ def targets(rat: list[dict], thread_counts: list[int]) -> list[dict]:
                              ("PySPH", TARGET_PYSPH, "telesph boundary particles faster "
                               "than PySPH WCSPH")):
         for t in thread_counts:
-            row = next((r for r in rat if r["reference_code"] == code and r["threads"] == t
-                        and r["walls"] == "particles" and r["matched_support"]), None)
-            default = next((r for r in rat if r["reference_code"] == code and r["threads"] == t
-                            and r["walls"] == "particles"
-                            and r["support_in_spacings"] == DEFAULT_SUPPORT), None)
+            mine = [r for r in rat if r["reference_code"] == code and r["threads"] == t
+                    and r["walls"] == "particles"]
+            row = next((r for r in mine if r["matched_support"]
+                        and r.get("kernel_variant") is None), None)
+            default = next((r for r in mine if r["support_in_spacings"] == DEFAULT_SUPPORT),
+                           None)
+            cubic = next((r for r in mine if r.get("kernel_variant") == "cubic_spline"), None)
             ratio = None if row is None else row["ratio"]
             out.append({
                 "target": what, "reference_code": code, "threads": t, "goal_ratio": goal,
@@ -353,6 +356,7 @@ def targets(rat: list[dict], thread_counts: list[int]) -> list[dict]:
                 "passed": None if ratio is None else (ratio >= goal if goal > 1.0
                                                       else ratio > goal),
                 "ratio_at_default_support": None if default is None else default["ratio"],
+                "ratio_with_cubic_spline": None if cubic is None else cubic["ratio"],
                 "status": "measured" if ratio is not None else
                 (row["reference_status"] if row else "not configured"),
             })
@@ -381,7 +385,9 @@ def setups(summaries: list[dict], runs: list[dict], probes: dict, geo: dict) -> 
                             f"{geo['tank']:.3g} x {geo['width']:.3g} x {2.5 * geo['width']:.3g}"
                             " m, fluid lattice sites at (i + 1/2) l",
                 "spacing_m": geo["spacing"],
-                "kernel": "muller: poly6 density, spiky pressure gradient, viscosity Laplacian",
+                "kernel": "muller: poly6 density, spiky pressure gradient, viscosity Laplacian "
+                          "(the rows named 'cubic spline': the cubic spline, its Laplacian "
+                          "from the gradient, as SPlisHSPlasH's)",
                 "support_in_spacings": sup,
                 "neighbours_per_fluid_particle": {
                     s["name"]: [s["median_fluid_neighbours"], s["median_wall_neighbours"]]
@@ -589,6 +595,8 @@ def table(data: dict) -> str:
         extra = (f" (at telesph's default {DEFAULT_SUPPORT:g} l: "
                  f"{t['ratio_at_default_support']:.2f})"
                  if t["ratio_at_default_support"] is not None else "")
+        if t.get("ratio_with_cubic_spline") is not None:
+            extra += f" (cubic spline at {MATCHED_SUPPORT:g} l: {t['ratio_with_cubic_spline']:.2f})"
         lines.append(f"  {t['target']}, {t['threads']} thread(s): "
                      + (f"{t['ratio']:.2f} -> " if t["ratio"] is not None else "")
                      + verdict + extra)
@@ -641,6 +649,17 @@ def build_configs(geo: dict, probes: dict, mode: dict, thread_counts: list[int],
                             "dt": probes[walls]["dt_s"], "steps": mode["steps"],
                             "support_ratio": support},
                     "env": {}})
+    for t in thread_counts:  # SPlisHSPlasH's own kernel, at its support: kernel parity
+        configs.append({
+            "name": f"telesph particles, cubic spline, support {MATCHED_SUPPORT:g}l, "
+                    f"{_thread_name(t)}",
+            "code": "telesph", "walls": "particles", "threads": t, "support": MATCHED_SUPPORT,
+            "kernel": "cubic_spline",
+            "cfg": {"walls": "particles", "threads": t, "spacing": geo["spacing"],
+                    "width": geo["width"], "tank": geo["tank"],
+                    "dt": probes["particles"]["dt_s"], "steps": mode["steps"],
+                    "support_ratio": MATCHED_SUPPORT, "kernel": "cubic_spline"},
+            "env": {}})
     dt = probes["particles"]["dt_s"]
     preload = refs["pySPlisHSPlasH"].get("ld_preload")
     for t in thread_counts:

@@ -44,6 +44,10 @@ def test_throughput_quick(tmp_path):
         (code, t) for code in refs for t in threads}
     for t in res["targets"]:
         assert (t["passed"] is None) == (t["ratio"] is None)
+    # the kernel-parity rows (SPlisHSPlasH's cubic spline) are measured but judge no target
+    cubic = [c for c in telesph if c["kernel_variant"] == "cubic_spline"]
+    assert sorted(c["threads"] for c in cubic) == threads
+    assert all(c["kernel"] == "cubic_spline" and c["walls"] == "particles" for c in cubic)
     assert res["differences"]
     _check_without_references(data, tmp_path)
 
