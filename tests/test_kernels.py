@@ -102,3 +102,29 @@ def test_bad_kernel_arguments_are_refused():
         kernel_constants("muller", 4, 1.0)
     with pytest.raises(ValueError, match="h"):
         kernel_constants("muller", 2, 0.0)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_cubic_spline_is_the_piecewise_m4_and_the_fused_pair_matches(dim):
+    """The branch-free cubic spline equals the textbook piecewise M4 (and its derivative),
+    and the force loop's fused (W'/r, Laplacian) equals dw / r and lap_viscosity: bit for
+    bit for muller and wendland, to round-off for the spline (Brookshaw's -2 W'/r)."""
+    from telesph.kernels import dw_pressure, grad_over_r_and_laplacian, lap_viscosity, w_density
+
+    h = 0.1
+    kc = kernel_constants("cubic_spline", dim, h)
+    r = np.linspace(1e-4, h, 997)
+    q = 2.0 * r / h
+    m4 = np.where(q < 1, 1 - 1.5 * q**2 + 0.75 * q**3, np.where(q < 2, 0.25 * (2 - q) ** 3, 0))
+    dm4 = np.where(q < 1, -3 * q + 2.25 * q**2, np.where(q < 2, -0.75 * (2 - q) ** 2, 0))
+    assert np.allclose([w_density(x, kc) for x in r], kc[2] * m4, rtol=1e-13, atol=0)
+    assert np.allclose([dw_pressure(x, kc) for x in r], kc[3] * dm4, rtol=1e-12,
+                       atol=1e-12 * abs(kc[3]))
+    for family in ("muller", "cubic_spline", "wendland"):
+        kc = kernel_constants(family, dim, h)
+        fused = np.array([grad_over_r_and_laplacian(x, kc) for x in r])
+        pair = np.array([(dw_pressure(x, kc) / x, lap_viscosity(x, kc)) for x in r])
+        if family == "cubic_spline":
+            assert np.allclose(fused, pair, rtol=1e-12, atol=1e-12 * np.abs(pair).max())
+        else:
+            assert np.array_equal(fused, pair)

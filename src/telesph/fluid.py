@@ -26,7 +26,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .kernels import dw_pressure, lap_viscosity, w_density
+from .kernels import grad_over_r_and_laplacian, w_density
 from .parallel import parallel_kernel
 
 DENSITY_MODES = {"mass": 0, "volume": 1}
@@ -187,9 +187,9 @@ def pressure_viscosity_acceleration(x, v, m, rho, p, p_bb, phase, n, nb_start, n
                 pi = p[i]
                 pj = p[j]
                 rhoj = rho[j]
+            # grad_i W(|x_i - x_j|) = W'(r) (x_i - x_j) / r = g (x_i - x_j)
+            g, lap = grad_over_r_and_laplacian(r, kc)
             if push:
-                # grad_i W(|x_i - x_j|) = W'(r) (x_i - x_j) / r
-                g = dw_pressure(r, kc) / r
                 if form == 0:
                     c = -m[j] * (pi + pj) / (2.0 * rhoj * rhoi)
                 else:
@@ -198,7 +198,7 @@ def pressure_viscosity_acceleration(x, v, m, rho, p, p_bb, phase, n, nb_start, n
                 ay += c * g * ry
                 az += c * g * rz
             if mu != 0.0 and (not wall or wall_viscosity):
-                cv = mu * m[j] / (rhoj * rhoi) * lap_viscosity(r, kc)
+                cv = mu * m[j] / (rhoj * rhoi) * lap
                 if wall:
                     ax -= cv * v[i, 0]
                     ay -= cv * v[i, 1]

@@ -74,11 +74,12 @@ def w_density(r, kc):
         q = r / h
         t = 1.0 - q
         return kc[2] * t * t * t * t * (1.0 + 4.0 * q)
+    # cubic spline, branch-free (a pair's q is as likely below 1 as above): with
+    # t1 = max(1 - q, 0), t2 = 2 - q, W = (t2^3 / 4 - t1^3), W' = (3 t1^2 - 3 t2^2 / 4) / s
     q = 2.0 * r / h
-    if q < 1.0:
-        return kc[2] * (1.0 - 1.5 * q * q + 0.75 * q * q * q)
-    t = 2.0 - q
-    return kc[2] * 0.25 * t * t * t
+    t1 = max(1.0 - q, 0.0)
+    t2 = 2.0 - q
+    return kc[2] * (0.25 * t2 * t2 * t2 - t1 * t1 * t1)
 
 
 @numba.njit(inline="always", cache=True)
@@ -95,10 +96,9 @@ def dw_pressure(r, kc):
         t = 1.0 - q
         return kc[3] * q * t * t * t
     q = 2.0 * r / h
-    if q < 1.0:
-        return kc[3] * (-3.0 * q + 2.25 * q * q)
-    t = 2.0 - q
-    return -kc[3] * 0.75 * t * t
+    t1 = max(1.0 - q, 0.0)
+    t2 = 2.0 - q
+    return kc[3] * (3.0 * t1 * t1 - 0.75 * t2 * t2)
 
 
 @numba.njit(inline="always", cache=True)
@@ -117,6 +117,21 @@ def lap_viscosity(r, kc):
         return kc[4] * (-3.0 + 2.25 * q)
     t = 2.0 - q
     return -kc[4] * 0.75 * t * t / q
+
+
+@numba.njit(inline="always", cache=True)
+def grad_over_r_and_laplacian(r, kc):
+    """(W'(r) / r, viscosity Laplacian) of the pressure and viscosity kernels, for r > 0.
+
+    The pair :func:`dw_pressure` / r and :func:`lap_viscosity`, with the cubic
+    spline's shared work done once (its Laplacian is Brookshaw's -2 W'/r, as
+    kc[4] = -2 kc[3] / s; equal to :func:`lap_viscosity` to round-off); bit
+    for bit the pair for the other families.
+    """
+    if kc[0] == 1.0:
+        g = dw_pressure(r, kc) / r
+        return g, -2.0 * g
+    return dw_pressure(r, kc) / r, lap_viscosity(r, kc)
 
 
 @numba.njit(cache=True)
