@@ -24,7 +24,7 @@ from .common import footer, metadata, source_fingerprint, write_json
 from .throughput import geometry, probe_scene
 
 SKINS = (0.0, 0.05, 0.1, 0.2)
-T_MOTION = 0.15  # s of collapse before the "in motion" state (the front is at about 1 m/s)
+T_MOTION = 0.15  # s of collapse before the "in motion" state
 STEPS = 60
 CHUNK = 10
 

@@ -637,29 +637,19 @@ def _thread_name(t: int) -> str:
 def build_configs(geo: dict, probes: dict, mode: dict, thread_counts: list[int],
                   refs: dict) -> list[dict]:
     """Every configuration of the study: name, code, walls, threads, worker cfg and env."""
-    configs = []
-    for support in (DEFAULT_SUPPORT, MATCHED_SUPPORT):
-        for walls in WALLS:
-            for t in thread_counts:
-                configs.append({
-                    "name": f"telesph {walls}, support {support:g}l, {_thread_name(t)}",
-                    "code": "telesph", "walls": walls, "threads": t, "support": support,
-                    "cfg": {"walls": walls, "threads": t, "spacing": geo["spacing"],
-                            "width": geo["width"], "tank": geo["tank"],
-                            "dt": probes[walls]["dt_s"], "steps": mode["steps"],
-                            "support_ratio": support},
-                    "env": {}})
-    for t in thread_counts:  # SPlisHSPlasH's own kernel, at its support: kernel parity
-        configs.append({
-            "name": f"telesph particles, cubic spline, support {MATCHED_SUPPORT:g}l, "
-                    f"{_thread_name(t)}",
-            "code": "telesph", "walls": "particles", "threads": t, "support": MATCHED_SUPPORT,
-            "kernel": "cubic_spline",
-            "cfg": {"walls": "particles", "threads": t, "spacing": geo["spacing"],
-                    "width": geo["width"], "tank": geo["tank"],
-                    "dt": probes["particles"]["dt_s"], "steps": mode["steps"],
-                    "support_ratio": MATCHED_SUPPORT, "kernel": "cubic_spline"},
-            "env": {}})
+    def telesph(walls: str, t: int, support: float, kernel: str | None = None) -> dict:
+        name = f"telesph {walls}, " + (f"{kernel.replace('_', ' ')}, " if kernel else "")
+        cfg = {"walls": walls, "threads": t, "spacing": geo["spacing"], "width": geo["width"],
+               "tank": geo["tank"], "dt": probes[walls]["dt_s"], "steps": mode["steps"],
+               "support_ratio": support, **({"kernel": kernel} if kernel else {})}
+        return {"name": f"{name}support {support:g}l, {_thread_name(t)}", "code": "telesph",
+                "walls": walls, "threads": t, "support": support, "kernel": kernel,
+                "cfg": cfg, "env": {}}
+
+    configs = [telesph(walls, t, support) for support in (DEFAULT_SUPPORT, MATCHED_SUPPORT)
+               for walls in WALLS for t in thread_counts]
+    # SPlisHSPlasH's own kernel, at its support: kernel parity
+    configs += [telesph("particles", t, MATCHED_SUPPORT, "cubic_spline") for t in thread_counts]
     dt = probes["particles"]["dt_s"]
     preload = refs["pySPlisHSPlasH"].get("ld_preload")
     for t in thread_counts:

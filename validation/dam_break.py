@@ -33,9 +33,7 @@ telesph's extra lead over PySPH goes with its small support
 (cubic spline at 2 l: 0.24 / 0.29) and droplets thrown ahead of the front
 (the clustered front: 0.17 / 0.32); Tait gamma 7 (0.40 / 0.42) and clamp
 walls (0.43 / 0.51, clustered 0.06 / 0.13) do not help, and telesph's
-boundary particles make it worse (0.65 / 0.86). Martin & Moyce's two
-column sizes differ by 0.06 (RMS of their a = 1.125 in series against the
-a = 2.25 in one used here, for T <= 3).
+boundary particles make it worse (0.65 / 0.86).
 """
 
 from __future__ import annotations

@@ -16,7 +16,9 @@ Three models:
   pressure and density of the particle it acts on (Akinci et al. 2012);
   ``"extrapolated"``: each gets its own, extrapolated from its fluid
   neighbours with the hydrostatic term (Adami et al. 2012,
-  :func:`telesph.fluid.wall_pressure`).
+  :func:`telesph.fluid.wall_pressure`). ``backstop``: :func:`clamp_to_box`
+  free-slip on the plane of the first wall layer, half a spacing outside
+  each face, for particles the pressure did not stop.
 """
 
 from __future__ import annotations
