@@ -46,12 +46,25 @@ class BodySet:
     body_pressure: np.ndarray  # (nb + 1,) int8
     collide: np.ndarray  # (nb + 1,) int8
     diameter: np.ndarray  # (nb + 1,) body spacing = initial particle diameter, m
-    slot: np.ndarray  # (capacity of pids,) int64, pid -> current row
+    slot: np.ndarray  # (>= ids issued,) int64, pid -> current row; grown by map_ids only
 
     @property
     def springs(self) -> int:
         """Number of springs (each stored twice)."""
         return len(self.spr_other) // 2
+
+    def map_ids(self, pid: np.ndarray, n: int, ids_issued: int) -> None:
+        """Point ``slot[pid[i]]`` at row i for the first n particles.
+
+        The one place the id -> row map is sized: ids are issued to every
+        particle (fluid, wall, body, tapped), also after the bodies are built,
+        so the map is grown here to hold every id issued so far
+        (``ids_issued``: one past the largest). numba checks no bounds: a map
+        sized anywhere else would be written past its end.
+        """
+        if self.slot.size < ids_issued:
+            self.slot = np.zeros(max(ids_issued, 2 * self.slot.size), dtype=np.int64)
+        update_slots(pid, n, self.slot)
 
 
 def spring_pairs(x: np.ndarray, radius: float) -> np.ndarray:

@@ -208,7 +208,7 @@ def add_bodies(scene: Scene, k: Constants, particles: Particles) -> BodySet | No
     start, other, r0, group = bodies.csr_from_pairs(
         np.concatenate(pairs), np.concatenate(r0s), np.concatenate(groups), npid)
     return BodySet(count=nb, spr_start=start, spr_other=other, spr_r0=r0, spr_group=group,
-                   k=kk, d=dd, diameter=diam, slot=np.zeros(npid, dtype=np.int64), **per_phase)
+                   k=kk, d=dd, diameter=diam, slot=np.zeros(0, dtype=np.int64), **per_phase)
 
 
 def carve_fluid(scene: Scene, particles: Particles) -> None:

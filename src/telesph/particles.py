@@ -133,6 +133,11 @@ class Particles:
         self.generation += 1
         return s
 
+    @property
+    def ids_issued(self) -> int:
+        """One past the largest stable id given out so far (ids are never reused)."""
+        return self._next_pid
+
     def permute(self, order: np.ndarray, skip: frozenset = frozenset()) -> None:
         """Reorder the live particles so that new row i is old row ``order[i]``.
 

@@ -170,7 +170,7 @@ class Simulation:
         if self.bodies is None:
             return 0.0
         A, B = self.particles.arrays, self.bodies
-        bodies.update_slots(A["pid"], self.particles.n, B.slot)
+        B.map_ids(A["pid"], self.particles.n, self.particles.ids_issued)
         return float(bodies.spring_energy(A["x"], A["phase"], A["pid"], self.particles.n, B.slot,
                                           B.spr_start, B.spr_other, B.spr_r0, B.k))
 

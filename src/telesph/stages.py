@@ -122,10 +122,8 @@ def _emit(sim: Simulation) -> None:
 
 def _slots(sim: Simulation) -> None:
     """Map stable ids to rows after the reordering (springs address particles by id)."""
-    P, B = sim.particles, sim.bodies
-    if B.slot.size < P._next_pid:
-        B.slot = np.zeros(2 * P._next_pid, dtype=np.int64)
-    bodies.update_slots(P.arrays["pid"], P.n, B.slot)
+    P = sim.particles
+    sim.bodies.map_ids(P.arrays["pid"], P.n, P.ids_issued)
 
 
 def _density(sim: Simulation) -> None:
