@@ -6,6 +6,7 @@
     telesph sweep SCENE --grid KEY=V1,V2 [--grid ...] [--zip] [--repeat N] [--workers N]
                   [--threads N] [--dask ADDRESS] [--set ...] [--t-end T | --steps N] [--out DIR]
     telesph scenes
+    telesph cache [--prune [--days D] [--dry-run]]
 
 SCENE is a built-in scene name or a path to a TOML scene file. A user's
 mistake ends with one line naming the file, the key and what is allowed
@@ -112,6 +113,18 @@ def cmd_sweep(args) -> int:
     return 1 if any(r["status"] == "failed" for r in res.rows) else 0
 
 
+def cmd_cache(args) -> int:
+    from . import numba_cache
+
+    print(f"numba cache of this source: {numba_cache.CACHE_DIR}")
+    if args.prune:
+        gone = numba_cache.prune(args.days, dry_run=args.dry_run)
+        verb = "would remove" if args.dry_run else "removed"
+        print(f"{verb} {len(gone)} folder(s) of other versions unused for {args.days:g} days"
+              + "".join(f"\n  {p}" for p in gone))
+    return 0
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="telesph", description="SPH fluids and telescopic bodies")
     sub = p.add_subparsers(dest="command", required=True)
@@ -159,6 +172,12 @@ def parser() -> argparse.ArgumentParser:
     q.add_argument("--quiet", action="store_true", help="no progress bar")
     q.set_defaults(func=cmd_sweep)
     sub.add_parser("scenes", help="list the built-in scenes").set_defaults(func=cmd_scenes)
+    q = sub.add_parser("cache", help="where compiled kernels are kept; --prune removes old ones")
+    q.add_argument("--prune", action="store_true", help="remove the folders of other source "
+                   "versions not written to for --days days")
+    q.add_argument("--days", type=float, default=30.0, help="age for --prune (default 30)")
+    q.add_argument("--dry-run", action="store_true", help="with --prune: only list them")
+    q.set_defaults(func=cmd_cache)
     return p
 
 
