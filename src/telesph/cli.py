@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import sys
 import warnings
 from pathlib import Path
@@ -51,16 +52,23 @@ def cmd_show(args) -> int:
     return 0
 
 
+def _check_length(args) -> None:
+    """--steps and --t-end: at most one, each in range (an infinite end never comes)."""
+    if args.steps is not None and args.t_end is not None:
+        raise SceneError("--steps", args.steps, "give --steps or --t-end, not both")
+    if args.t_end is not None and not (args.t_end > 0 and math.isfinite(args.t_end)):
+        raise SceneError("--t-end", args.t_end, "a finite time > 0 (s)")
+    if args.steps is not None and args.steps < 1:
+        raise SceneError("--steps", args.steps, "an integer >= 1")
+    if args.out is not None and not args.out.strip():
+        raise SceneError("--out", args.out, "a folder name (leave --out out for the default)")
+
+
 def cmd_run(args) -> int:
     from .runner import Run
 
-    if args.steps is not None and args.t_end is not None:
-        raise SceneError("--steps", args.steps, "give --steps or --t-end, not both")
+    _check_length(args)
     scene = _load(args)
-    if args.t_end is not None and not args.t_end > 0:
-        raise SceneError("--t-end", args.t_end, "a time > 0 (s)")
-    if args.steps is not None and args.steps < 1:
-        raise SceneError("--steps", args.steps, "an integer >= 1")
     out = Path(args.out) if args.out else Path("runs") / scene.name
     run = Run(scene, out, source=args.scene, overrides=tuple(args.set or ()), steps=args.steps,
               t_end=args.t_end, resume=args.resume, overwrite=args.overwrite, quiet=args.quiet)
@@ -84,12 +92,7 @@ def cmd_run(args) -> int:
 def cmd_sweep(args) -> int:
     from .sweep import parse_grid, run_sweep
 
-    if args.steps is not None and args.t_end is not None:
-        raise SceneError("--steps", args.steps, "give --steps or --t-end, not both")
-    if args.t_end is not None and not args.t_end > 0:
-        raise SceneError("--t-end", args.t_end, "a time > 0 (s)")
-    if args.steps is not None and args.steps < 1:
-        raise SceneError("--steps", args.steps, "an integer >= 1")
+    _check_length(args)
     grid = parse_grid(args.grid or ())
     out = Path(args.out) if args.out else Path("sweeps") / Path(args.scene).stem
     res = run_sweep(args.scene, grid, out, sets=tuple(args.set or ()), zipped=args.zip,

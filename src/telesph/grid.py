@@ -24,6 +24,15 @@ from numba import prange
 
 from .parallel import parallel_kernel, serial_kernel
 
+MAX_CELLS = 1 << 26  # cells of one grid (its cell-start array: 8 B a cell)
+
+
+def cells_over(dim: int, cell_size: float, lo, hi) -> float:
+    """Cells (a float: no overflow) of a grid of ``cell_size`` over the box [lo, hi]."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        span = np.maximum(np.asarray(hi, float)[:dim] - np.asarray(lo, float)[:dim], 0.0)
+        return float(np.prod(np.floor(span / cell_size) + 1.0))
+
 
 @parallel_kernel
 def cell_ids(x, n, lo, inv_cs, dims, cell):
@@ -184,7 +193,7 @@ class BucketGrid:
     """
 
     def __init__(self, dim: int, h: float, lo=None, hi=None, cell_size: float | None = None,
-                 reach: int = 1, max_cells: int = 1 << 26):
+                 reach: int = 1, max_cells: int = MAX_CELLS):
         self.dim = dim
         self.h = float(h)
         if reach < 1:
@@ -217,8 +226,11 @@ class BucketGrid:
         self.lo[:] = 0.0
         self.dims[:] = 1
         span = np.maximum(hi[: self.dim] - lo[: self.dim], 0.0)
-        dims = np.maximum(np.floor(span / self.cs).astype(np.int64) + 1, 1)
-        while np.prod(dims) > self.max_cells:
+        with np.errstate(over="ignore", invalid="ignore"):
+            cells = np.floor(span / self.cs) + 1.0  # float: no overflow for a huge box
+        cells = np.where(np.isfinite(cells), np.minimum(cells, self.max_cells), self.max_cells)
+        dims = np.maximum(cells.astype(np.int64), 1)
+        while np.prod(dims.astype(np.float64)) > self.max_cells:
             dims = np.maximum(dims // 2, 1)
         self.lo[: self.dim] = lo[: self.dim]
         self.dims[: self.dim] = dims

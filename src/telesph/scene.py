@@ -142,6 +142,9 @@ class Solver:
                       "missed); 0: rebuilt every step", lo=0.0, hi=1.0)
     spacing: float = key(0.0, "m", "the fluid spacing l that sets h = support_ratio l; 0: the "
                          "smallest [[fluid]] block's (required without blocks)", lo=0.0)
+    max_memory: float = key(0.0, "GiB", "refuse a scene whose estimated memory is above this; "
+                            "0: 80 % of this machine's memory (raise it to allow more)",
+                            lo=0.0)
 
 
 BODY_SHAPES = ("box", "sphere", "shell", "cap", "sheet", "points")

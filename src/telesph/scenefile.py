@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import sizes
 from .scene import Domain, FluidBlock, Scene, SceneError
 
 BUILTIN_PACKAGE = "telesph.scenes_data"
@@ -42,7 +43,7 @@ def read_raw(scene: str) -> tuple[dict, str]:
     if path.suffix == ".toml" or path.exists():
         if not path.is_file():
             raise SceneError("SCENE", scene, "no such scene file")
-        text, source = path.read_text(), str(path)
+        text, source = _read_text(path), str(path)
     elif scene in builtin_names():
         text = (resources.files(BUILTIN_PACKAGE) / f"{scene}.toml").read_text()
         source = f"built-in scene {scene}"
@@ -55,6 +56,19 @@ def read_raw(scene: str) -> tuple[dict, str]:
         return tomllib.loads(text), source
     except tomllib.TOMLDecodeError as err:
         raise SceneError("TOML", MISSING, f"not valid TOML: {err}", source) from None
+
+
+def _read_text(path: Path) -> str:
+    """A scene file's text: UTF-8, with or without a byte-order mark."""
+    try:
+        data = path.read_bytes()
+    except OSError as err:
+        raise SceneError("SCENE", str(path), f"cannot be read: {err.strerror}") from None
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as err:
+        raise SceneError("SCENE", str(path), f"not a UTF-8 text file (byte 0x{data[err.start]:02x} "
+                         f"at offset {err.start}): a scene is a TOML file") from None
 
 
 def load(scene: str, sets: list[str] | tuple[str, ...] = ()) -> Scene:
@@ -262,7 +276,6 @@ def _cross_checks(scene: Scene) -> None:
                          f"particles (is {scene.walls.model}): the other wall models have no "
                          "wall particles; use mirror")
     _ = scene.spacing  # raises when no block gives it and solver.spacing is 0
-    points = []
     for i, b in enumerate(scene.fluid):
         for ax in range(d):
             if not b.hi[ax] > b.lo[ax]:
@@ -277,6 +290,13 @@ def _cross_checks(scene: Scene) -> None:
                 raise SceneError(f"fluid[{i}].hi[{ax}]", b.hi[ax],
                                  f"outside the domain: must be <= domain.hi[{ax}] = "
                                  f"{dom.hi[ax]:g} (m)")
+    _check_support(scene)
+    _check_threads(scene)
+    from .build import wall_layers
+
+    sizes.check(scene, wall_layers(scene))  # before any lattice is allocated
+    points = []
+    for i, b in enumerate(scene.fluid):
         pts = _lattice(b)
         if len(pts) == 0:
             raise SceneError(f"fluid[{i}].spacing", b.spacing,
@@ -291,6 +311,34 @@ def _cross_checks(scene: Scene) -> None:
     _check_dt(scene)
 
 
+def _check_support(scene: Scene) -> None:
+    """The support radius h must see each block's lattice neighbours and fit in the domain."""
+    h, l = scene.support, scene.spacing
+    key = "solver.spacing" if scene.solver.spacing > 0 else "solver.support_ratio"
+    value = scene.solver.spacing if scene.solver.spacing > 0 else scene.solver.support_ratio
+    for i, b in enumerate(scene.fluid):
+        if h < b.spacing * (1 - 1e-9):
+            raise SceneError(key, value, f"the support radius h = {h:.4g} m (support_ratio x "
+                             f"spacing) is below fluid[{i}].spacing = {b.spacing:g} m: no "
+                             "particle would see a neighbour; give solver.spacing >= "
+                             f"{b.spacing / scene.solver.support_ratio:.4g} m, or 0 (the "
+                             "smallest block's)")
+    extent = min(hi - lo for lo, hi in zip(scene.domain.lo, scene.domain.hi, strict=True))
+    if h >= extent:
+        raise SceneError(key, value, f"the support radius h = {h:.4g} m (support_ratio x "
+                         f"spacing {l:.4g} m) is not below the domain's smallest extent "
+                         f"{extent:.4g} m: nothing would be resolved")
+
+
+def _check_threads(scene: Scene) -> None:
+    from .parallel import max_threads
+
+    top = max_threads()
+    if scene.solver.threads > top:
+        raise SceneError("solver.threads", scene.solver.threads, f"at most {top} on this "
+                         "machine (NUMBA_NUM_THREADS); 0: all of them")
+
+
 NEEDS = {"box": ("lo", "hi"), "sphere": ("center", "radius"), "shell": ("center", "radius"),
          "cap": ("center", "radius"), "sheet": ("center", "size"), "points": ("file",)}
 
@@ -299,6 +347,7 @@ def _check_bodies(scene: Scene) -> None:
     from scipy.spatial import cKDTree
 
     from .build import body_positions
+    from .shapes import MeshFileError
 
     d = scene.dim
     lo, hi = np.asarray(scene.domain.lo), np.asarray(scene.domain.hi)
@@ -320,8 +369,8 @@ def _check_bodies(scene: Scene) -> None:
                              "rest volume enters the density sum only there)")
         try:
             x = body_positions(b, d)
-        except (OSError, ValueError) as err:
-            raise SceneError(f"{where}.file", b.file, f"meshio could not read it: {err}") from None
+        except MeshFileError as err:
+            raise SceneError(f"{where}.file", b.file, str(err)) from None
         if len(x) < 2:
             raise SceneError(where, MISSING, f"holds {len(x)} particle(s): at least 2 are needed; "
                              "enlarge it or lower body.spacing")
@@ -329,6 +378,7 @@ def _check_bodies(scene: Scene) -> None:
         if out.any():
             raise SceneError(where, MISSING, f"{int(out.sum())} particles lie outside the domain "
                              f"{list(lo)} - {list(hi)}")
+        _check_coincident(where, x, b.spacing)
         clouds.append((x, b.spacing))
     for j in range(len(clouds)):
         for i in range(j):
@@ -337,6 +387,18 @@ def _check_bodies(scene: Scene) -> None:
             if np.isfinite(dist).any():
                 raise SceneError(f"body[{j}]", MISSING, f"overlaps body[{i}]: particles closer "
                                  f"than their contact distance {gap:g} m")
+
+
+def _check_coincident(where: str, x: np.ndarray, spacing: float) -> None:
+    """Refuse body particles closer than 1e-6 of the body spacing (a zero-length spring)."""
+    from scipy.spatial import cKDTree
+
+    pairs = cKDTree(x).query_pairs(1e-6 * spacing, output_type="ndarray")
+    if len(pairs):
+        i, j = (int(v) for v in pairs[0])
+        raise SceneError(where, MISSING, f"{len(pairs)} pair(s) of particles coincide (first: "
+                         f"points {i} and {j} at {x[i].tolist()}): a spring between them has "
+                         "no rest length; remove the duplicates")
 
 
 def _check_actuation_and_taps(scene: Scene) -> None:

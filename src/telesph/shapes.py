@@ -94,9 +94,36 @@ def cap_rim(x: np.ndarray, center, spacing: float) -> np.ndarray:
     return r * (angle.max() - angle) < spacing
 
 
+class MeshFileError(ValueError):
+    """A mesh file that gives no usable points (the message says why)."""
+
+
 def from_file(path: str, dim: int) -> np.ndarray:
-    """The points of a mesh file (any format meshio reads), first ``dim`` coordinates."""
+    """The points of a mesh file (any format meshio reads), first ``dim`` coordinates.
+
+    Raises :class:`MeshFileError` for a file meshio cannot read (meshio raises
+    several kinds of error, prints, or calls ``sys.exit``), one without
+    ``dim`` coordinates per point, or with a non-finite coordinate.
+    """
+    import contextlib
+    import io
+
     import meshio
 
-    pts = np.asarray(meshio.read(path).points, float)
-    return np.ascontiguousarray(pts[:, :dim])
+    said = io.StringIO()
+    try:
+        with contextlib.redirect_stdout(said), contextlib.redirect_stderr(said):
+            mesh = meshio.read(path)
+        pts = np.asarray(mesh.points, dtype=float)
+    except (Exception, SystemExit) as err:  # noqa: BLE001 (meshio's errors are of many kinds)
+        detail = " ".join(said.getvalue().split()) or f"{type(err).__name__}: {err}"
+        raise MeshFileError(f"meshio could not read it ({detail})") from None
+    if pts.ndim != 2 or pts.shape[1] < dim:
+        raise MeshFileError(f"its points have shape {pts.shape}: {dim} coordinates each are "
+                            "needed")
+    pts = np.ascontiguousarray(pts[:, :dim])
+    bad = ~np.isfinite(pts).all(axis=1)
+    if bad.any():
+        raise MeshFileError(f"{int(bad.sum())} point(s) have a non-finite coordinate (first: "
+                            f"point {int(np.flatnonzero(bad)[0])})")
+    return pts

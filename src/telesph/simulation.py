@@ -14,7 +14,7 @@ import numpy as np
 
 from . import bodies, parallel, timestep
 from .build import build
-from .grid import BucketGrid
+from .grid import MAX_CELLS, BucketGrid, cells_over
 from .particles import PHASE_FLUID, PHASE_WALL
 from .scene import Scene
 from .stages import Stage, plan
@@ -48,6 +48,8 @@ class Simulation:
         hi = self.k.box_hi + margin
         self.skin = float(scene.solver.skin)
         self.list_radius = (1.0 + self.skin) * self.k.h  # m, pairs kept in the lists
+        if cells_over(scene.dim, self.list_radius / GRID_REACH, lo, hi) > MAX_CELLS:
+            lo = hi = None  # a domain too large to grid: fit the grid to the particles instead
         self.grid = BucketGrid(scene.dim, self.list_radius, lo=lo, hi=hi, reach=GRID_REACH)
         self.builds = 0  # neighbour-list builds so far (memory is sorted every sort_every-th)
         self.list_generation = -1  # particles.generation at the last build; -1: none yet
