@@ -65,22 +65,28 @@ def _check_length(args) -> None:
 
 
 def cmd_run(args) -> int:
-    from .runner import Run
+    from .runner import Run, StopSignals
 
     _check_length(args)
     scene = _load(args)
     out = Path(args.out) if args.out else Path("runs") / scene.name
-    run = Run(scene, out, source=args.scene, overrides=tuple(args.set or ()), steps=args.steps,
-              t_end=args.t_end, resume=args.resume, overwrite=args.overwrite, quiet=args.quiet)
-    result = run.execute()
+    with StopSignals():  # from here on, SIGINT / SIGTERM stop the run with a checkpoint
+        run = Run(scene, out, source=args.scene, overrides=tuple(args.set or ()),
+                  steps=args.steps, t_end=args.t_end, resume=args.resume,
+                  overwrite=args.overwrite, quiet=args.quiet)
+        result = run.execute()
     if result.status == "diverged":
         print(f"telesph: run stopped: {result.error}\n  last good state: {out}/checkpoints/"
               f"last_good.npz and {out}/frames/last_good.vtu", file=sys.stderr)
         return 3
     if result.status == "interrupted":
-        print(f"telesph: interrupted at step {result.steps}; checkpoint written, continue with "
-              f"--resume --out {out}", file=sys.stderr)
-        return 130
+        print(f"telesph: {result.error or 'interrupted'} at step {result.steps}; checkpoint "
+              f"written, continue with --resume --out {out}", file=sys.stderr)
+        return result.info.get("exit_status", 130)
+    if result.info.get("already_done"):
+        print(f"{scene.name}: the run in {out} had already reached step {result.steps}, t = "
+              f"{result.t:.4g} s: nothing to do", file=sys.stderr)
+        return 0
     rate = result.info["fluid_particle_steps_per_s"]
     print(f"{scene.name}: {result.steps} steps to t = {result.t:.4g} s, "
           f"{result.info['particles']['fluid']} fluid particles, {result.wall_s:.2f} s wall, "
@@ -195,6 +201,10 @@ def main(argv: list[str] | None = None) -> int:
     except SceneError as err:
         print(f"telesph: {err}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # before the run's handler, or a second Ctrl-C
+        print("telesph: interrupted; --resume continues from the last checkpoint, if any",
+              file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -13,9 +13,12 @@ an uninterrupted run at the same thread count.
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 import json
 import logging
+import math
+import os
 import shutil
 import signal
 import sys
@@ -72,11 +75,87 @@ def diagnostics_row(sim: Simulation) -> list[float]:
             *mom.tolist(), lmin, lmax, sim.collision_loops, sim.collision_contacts]
 
 
+STOP_EXIT = {signal.SIGINT: 130, signal.SIGTERM: 143}  # 128 + the signal's number
+
+
 def _save_npz(path: Path, arrays: dict) -> None:
     def write(tmp):
         with open(tmp, "wb") as f:
             np.savez(f, **arrays)
     atomic_write(path, write)
+
+
+def state_checksum(arrays: dict) -> str:
+    """SHA-256 (hex) of named arrays: names, dtypes, shapes and bytes, in name order."""
+    digest = hashlib.sha256()
+    for name in sorted(arrays):
+        arr = np.ascontiguousarray(arrays[name])
+        digest.update(f"{name}|{arr.dtype.str}|{arr.shape}|".encode())
+        digest.update(arr.tobytes())
+    return digest.hexdigest()
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint that cannot be used (the message says why)."""
+
+
+def load_checkpoint(path: Path) -> dict:
+    """The arrays of a checkpoint, verified against its checksum; raises CheckpointError."""
+    try:
+        with np.load(path) as data:
+            state = {k: data[k] for k in data.files}
+    except Exception as err:  # noqa: BLE001 - zip, pickle and OS errors all mean "damaged"
+        raise CheckpointError(f"unreadable ({type(err).__name__}: {err})") from None
+    saved = state.pop("checksum", None)
+    if saved is not None and bytes(saved).decode(errors="replace") != state_checksum(state):
+        raise CheckpointError("its checksum does not match its contents")
+    for key in ("run_meta", "clock", "counters", "particles/pid"):
+        if key not in state:
+            raise CheckpointError(f"it has no {key!r} entry")
+    return state
+
+
+class StopSignals:
+    """SIGINT and SIGTERM set a flag instead of killing the process (main thread only).
+
+    The run loop checks the flag between steps, writes a checkpoint and ends
+    with the signal's exit status (130, 143). A second signal of the same
+    kind acts at once (KeyboardInterrupt, or exit 143). Used as a context
+    manager; nested uses share the outer one, so the command line can install
+    it before the scene is built and a signal during the build is honoured
+    at the first step.
+    """
+
+    _active: StopSignals | None = None
+
+    def __init__(self):
+        self.signum: int | None = None
+        self._previous: dict = {}
+        self._outer: StopSignals | None = None
+
+    def _handle(self, signum, frame) -> None:
+        if self.signum == signum:  # asked twice: stop now
+            if signum == signal.SIGINT:
+                raise KeyboardInterrupt
+            raise SystemExit(STOP_EXIT[signal.SIGTERM])
+        self.signum = signum
+
+    def __enter__(self) -> StopSignals:
+        if StopSignals._active is not None:
+            self._outer = StopSignals._active
+            return self._outer
+        if threading.current_thread() is threading.main_thread():
+            for sig in STOP_EXIT:
+                self._previous[sig] = signal.signal(sig, self._handle)
+        StopSignals._active = self
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._outer is not None:
+            return
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+        StopSignals._active = None
 
 
 class Run:
@@ -96,9 +175,14 @@ class Run:
         self.t_end = scene.solver.t_end if t_end is None else float(t_end)
         self.quiet = quiet
         self.extra_info = dict(extra_info or {})
+        if not (self.t_end > 0 and math.isfinite(self.t_end)):
+            raise SceneError("t_end", self.t_end, "a finite time > 0 (s)")
+        if steps is not None and (isinstance(steps, bool) or int(steps) != steps or steps < 1):
+            raise SceneError("steps", steps, "an integer >= 1")
         self.frames: list[tuple[float, str]] = []
         self.next_frame = 0.0
-        self._stop = False
+        self.skipped_checkpoints: list[str] = []
+        check_out_dir(self.out, must_exist=resume)
         if resume:
             self._check_resumable()
         else:
@@ -136,16 +220,32 @@ class Run:
             diff = first_difference(before, now)
             raise SceneError("--resume", str(self.out), f"the scene differs from the run's "
                              f"scene.toml at {diff}: resume needs the same scene")
-        if not self._checkpoints():
-            raise SceneError("--resume", str(self.out), "no checkpoint to resume from")
 
     def _checkpoints(self) -> list[Path]:
         return sorted(self.ckpt_dir.glob("step_*.npz"))
 
-    def _restore(self) -> int:
-        path = self._checkpoints()[-1]
-        with np.load(path) as data:
-            state = {k: data[k] for k in data.files}
+    def _restore(self) -> int | None:
+        """Continue from the newest good checkpoint (a damaged one is skipped, with a
+        warning saying which and why); None when there is none yet (the run was stopped
+        before its first checkpoint): it starts again from step 0."""
+        paths = self._checkpoints()
+        if not paths:
+            log.warning("%s has no checkpoint yet (stopped before its first one): starting "
+                        "the run again from step 0", self.out)
+            self._prepare_fresh(overwrite=True)
+            return None
+        for path in reversed(paths):
+            try:
+                state = load_checkpoint(path)
+                break
+            except CheckpointError as err:
+                log.warning("checkpoint %s is damaged: %s; trying the one before it", path, err)
+                self.skipped_checkpoints.append(f"{path.name}: {err}")
+        else:
+            raise SceneError("--resume", str(self.out), "no good checkpoint to resume from: "
+                             + "; ".join(self.skipped_checkpoints))
+        for bad in paths[paths.index(path) + 1:]:  # kept for inspection, out of the rotation
+            bad.rename(bad.with_name(bad.name + ".damaged"))
         meta = json.loads(bytes(state.pop("run_meta")).decode())
         self.sim.set_state(state)
         self.frames = [tuple(f) for f in meta["frames"]]
@@ -185,6 +285,7 @@ class Run:
         state = self.sim.get_state()
         meta = {"frames": self.frames, "next_frame": self.next_frame}
         state["run_meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+        state["checksum"] = np.frombuffer(state_checksum(state).encode(), dtype=np.uint8)
         path = self.ckpt_dir / (name or f"step_{self.sim.step_count:09d}.npz")
         _save_npz(path, state)
         if name is None:
@@ -219,6 +320,7 @@ class Run:
             "fluid_particle_steps_per_s": nfluid * steps_done / wall if wall > 0 else None,
             "stage_seconds": self.sim.stage_seconds,
             "error": error,
+            "skipped_checkpoints": self.skipped_checkpoints,
         }
         info.update(self.extra_info)
         return info
@@ -233,11 +335,30 @@ class Run:
             return self.sim.step_count >= self.steps
         return self.sim.t >= self.t_end - 1e-12 * max(1.0, self.t_end)
 
-    def _on_sigint(self, signum, frame) -> None:
-        self._stop = True
+    def _advance_frame_time(self) -> None:
+        """Move next_frame past the current time by whole frame intervals."""
+        fi, t = self.scene.output.frame_interval, self.sim.t + 1e-12
+        if (t - self.next_frame) / fi > 1000:  # a step spanning many intervals: no loop
+            q = t / fi
+            nxt = (math.floor(q) + 1) * fi if math.isfinite(q) else t
+            self.next_frame = nxt if nxt > t else math.nextafter(t, math.inf)
+            return
+        while self.next_frame <= t:
+            self.next_frame += fi
 
     def execute(self) -> RunResult:
-        """Run to the end (or divergence, or Ctrl-C) and return how it ended."""
+        """Run to the end (or divergence, or SIGINT / SIGTERM) and return how it ended."""
+        if self.resumed_from is not None and self._done():
+            # a finished run resumed: nothing to add (no duplicate rows, run.json kept)
+            info = json.loads((self.out / "run.json").read_text()) if (
+                self.out / "run.json").exists() else {}
+            info["already_done"] = True
+            return RunResult("completed", self.out, self.sim.step_count, self.sim.t, 0.0,
+                             None, info)
+        with StopSignals() as stop:
+            return self._execute(stop)
+
+    def _execute(self, stop: StopSignals) -> RunResult:
         sim, out_cfg = self.sim, self.scene.output
         started = provenance.utc_now()
         self._write_info(self._info("running", started, 0.0, 0, None))
@@ -246,10 +367,7 @@ class Run:
             if out_cfg.frame_interval > 0:
                 self._frame()
                 self.next_frame = out_cfg.frame_interval
-        # Ctrl-C checkpoints between steps; Python takes signals in the main thread only
-        # (a run in a worker thread, e.g. a Dask task, is stopped by its scheduler instead).
-        main = threading.current_thread() is threading.main_thread()
-        previous = signal.signal(signal.SIGINT, self._on_sigint) if main else None
+            self._checkpoint()  # step 0: a run stopped at any moment can be resumed
         progress = _Progress(self, quiet=self.quiet)
         start = time.perf_counter()
         last_ckpt = start
@@ -257,8 +375,9 @@ class Run:
         status, error = "completed", None
         try:
             while not self._done():
-                if self._stop:
+                if stop.signum is not None:
                     status = "interrupted"
+                    error = f"stopped by {signal.Signals(stop.signum).name}"
                     self._checkpoint()
                     break
                 sim.step()
@@ -267,8 +386,7 @@ class Run:
                     self._diagnostics()
                 if out_cfg.frame_interval > 0 and sim.t >= self.next_frame - 1e-12:
                     self._frame()
-                    while self.next_frame <= sim.t + 1e-12:
-                        self.next_frame += out_cfg.frame_interval
+                    self._advance_frame_time()
                 now = time.perf_counter()
                 if (sim.step_count % out_cfg.checkpoint_every == 0
                         or now - last_ckpt > out_cfg.checkpoint_seconds):
@@ -280,8 +398,6 @@ class Run:
             self._checkpoint("last_good.npz")
             self._frame("last_good.vtu")
         finally:
-            if main:
-                signal.signal(signal.SIGINT, previous)
             progress.close()
         wall = time.perf_counter() - start
         if status == "completed":
@@ -290,8 +406,29 @@ class Run:
                 self._frame()
             self._checkpoint()
         info = self._info(status, started, wall, steps_done, error)
+        if status == "interrupted":
+            info["exit_status"] = STOP_EXIT[stop.signum]
         self._write_info(info)
         return RunResult(status, self.out, sim.step_count, sim.t, wall, error, info)
+
+
+def check_out_dir(out: Path, must_exist: bool = False) -> None:
+    """Refuse (SceneError on ``--out``) a run directory that cannot be made or written,
+    before anything is built: a file in its place, a parent that is a file, no permission."""
+    if str(out).strip() == "":
+        raise SceneError("--out", str(out), "a folder name")
+    if out.exists() and not out.is_dir():
+        raise SceneError("--out", str(out), "is a file, not a folder: choose another --out")
+    if must_exist and not out.is_dir():
+        raise SceneError("--resume", str(out), "no such folder: nothing to resume")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / f".write-test-{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as err:
+        raise SceneError("--out", str(out), f"cannot be written ({err.strerror or err}): "
+                         "choose another --out") from None
 
 
 class _Progress:
