@@ -6,9 +6,12 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
+@pytest.mark.slow
 def test_throughput_quick(tmp_path):
     r = subprocess.run([sys.executable, "-m", "benchmarks", "throughput", "--quick", "--out",
                         str(tmp_path)], cwd=ROOT, capture_output=True, text=True, timeout=600)
@@ -95,6 +98,7 @@ def test_skin_quick(tmp_path):
     assert (tmp_path / "skin.png").stat().st_size > 0
 
 
+@pytest.mark.slow
 def test_scaling_memory_and_profile_quick(tmp_path):
     for study in ("scaling", "memory", "profile"):
         r = subprocess.run([sys.executable, "-m", "benchmarks", study, "--quick", "--out",

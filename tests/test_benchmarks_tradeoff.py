@@ -7,11 +7,14 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parent.parent
 PROBLEMS = {"hydrostatic", "archimedes", "damped_spring"}
 KNOBS = {"resolution", "cfl", "support_ratio", "eos", "precision"}
 
 
+@pytest.mark.slow
 def test_tradeoff_quick(tmp_path):
     env = {**os.environ, "NUMBA_NUM_THREADS": "1"}
     r = subprocess.run([sys.executable, "-m", "benchmarks", "tradeoff", "--quick", "--out",

@@ -14,6 +14,8 @@ from paper_figures import fig2
 from paper_figures.common import frames, read_csv
 from telesph.metrics import leaked_below_sheet
 
+pytestmark = pytest.mark.slow  # a paper figure's whole quick run: long for the quick loop
+
 STEM = fig2.SETUP_2D.stem
 
 

@@ -22,6 +22,8 @@ if str(ROOT) not in sys.path:  # paper_figures/ is a folder of the repository, n
 from paper_figures import fig5  # noqa: E402
 from paper_figures.common import read_csv  # noqa: E402
 
+pytestmark = pytest.mark.slow  # a paper figure's whole quick run: long for the quick loop
+
 
 def pulse_windows(d: dict[str, np.ndarray]) -> list[tuple[int, int]]:
     """(first, last) row of every run of rows with the muscle's force on."""

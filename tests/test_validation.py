@@ -9,12 +9,15 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parent.parent
 
 # metric -> why it is missed (measured, explained in the validation issue's note)
 KNOWN_MISSES: dict[str, str] = {}
 
 
+@pytest.mark.slow
 def test_validation_quick(tmp_path):
     r = subprocess.run([sys.executable, "-m", "validation", "damped_spring", "hydrostatic",
                         "archimedes", "penetration", "--quick", "--out", str(tmp_path)], cwd=ROOT,
