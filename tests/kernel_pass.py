@@ -201,7 +201,8 @@ def run_case(scene: str, sets: tuple[str, ...], serial: bool, out: Path) -> tupl
               resume=True).execute()
     final = sorted((out / "checkpoints").glob("step_*.npz"))[-1]
     state = load_checkpoint(final)
-    state.pop("run_meta")
+    for name in ("run_meta", "scene"):  # not the physics (the scene names temporary files)
+        state.pop(name, None)
     return res.status, state_checksum(state)
 
 

@@ -24,6 +24,7 @@ import signal
 import sys
 import threading
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -32,7 +33,9 @@ import numpy as np
 from . import provenance, scenefile
 from .output import atomic_write, write_frame, write_pvd
 from .particles import PHASE_FLUID, PHASE_WALL
+from .runlock import RunLock
 from .scene import Scene, SceneError
+from .scenefile import first_difference
 from .simulation import Simulation
 from .stages import Divergence
 
@@ -183,12 +186,17 @@ class Run:
         self.next_frame = 0.0
         self.skipped_checkpoints: list[str] = []
         check_out_dir(self.out, must_exist=resume)
-        if resume:
-            self._check_resumable()
-        else:
-            self._prepare_fresh(overwrite)
-        self.sim = Simulation(scene)
-        self.resumed_from = self._restore() if resume else None
+        self.lock = RunLock(self.out).acquire()  # one writer: held until execute() ends
+        try:
+            if resume:
+                self._check_resumable()
+            else:
+                self._prepare_fresh(overwrite)
+            self.sim = Simulation(scene)
+            self.resumed_from = self._restore() if resume else None
+        except BaseException:
+            self.lock.release()
+            raise
 
     # -- directory ----------------------------------------------------------
     def _prepare_fresh(self, overwrite: bool) -> None:
@@ -293,6 +301,38 @@ class Run:
                 old.unlink(missing_ok=True)
         return path
 
+    def _write_last_good(self, step: int) -> None:
+        """Write ``last_good.npz`` and ``.vtu``: the state after ``step`` steps, the last that
+        passed every check, with the densities, pressures and accelerations of its own step
+        (the failing step overwrote them). Taken from the newest checkpoint at or before it
+        and stepped forward (a run is deterministic at a fixed thread count); the simulation
+        is left at that state."""
+        sim = self.sim
+        seconds = dict(sim.stage_seconds)
+        for path in reversed(self._checkpoints()):
+            if int(path.stem.split("_")[1]) > step:
+                continue
+            try:
+                state = load_checkpoint(path)
+            except CheckpointError:
+                continue
+            state.pop("run_meta")
+            sim.set_state(state)
+            if step > sim.step_count:
+                log.info("writing the last good state: stepping from %s to step %d", path.name,
+                         step)
+            try:
+                with warnings.catch_warnings():  # said already, on the way there
+                    warnings.simplefilter("ignore")
+                    while sim.step_count < step:
+                        sim.step()
+            except Divergence:  # not expected (the same steps passed before): keep what is
+                log.warning("the steps up to the last good state failed again")
+            break
+        sim.stage_seconds = seconds  # the run's timing, not the replay's
+        self._checkpoint("last_good.npz")
+        self._frame("last_good.vtu")
+
     def _info(self, status: str, started: str, wall: float, steps_done: int,
               error: str | None) -> dict:
         P = self.sim.particles
@@ -347,16 +387,20 @@ class Run:
             self.next_frame += fi
 
     def execute(self) -> RunResult:
-        """Run to the end (or divergence, or SIGINT / SIGTERM) and return how it ended."""
-        if self.resumed_from is not None and self._done():
-            # a finished run resumed: nothing to add (no duplicate rows, run.json kept)
-            info = json.loads((self.out / "run.json").read_text()) if (
-                self.out / "run.json").exists() else {}
-            info["already_done"] = True
-            return RunResult("completed", self.out, self.sim.step_count, self.sim.t, 0.0,
-                             None, info)
-        with StopSignals() as stop:
-            return self._execute(stop)
+        """Run to the end (or divergence, or SIGINT / SIGTERM) and return how it ended;
+        the run directory's lock is released at the end."""
+        try:
+            if self.resumed_from is not None and self._done():
+                # a finished run resumed: nothing to add (no duplicate rows, run.json kept)
+                info = json.loads((self.out / "run.json").read_text()) if (
+                    self.out / "run.json").exists() else {}
+                info["already_done"] = True
+                return RunResult("completed", self.out, self.sim.step_count, self.sim.t, 0.0,
+                                 None, info)
+            with StopSignals() as stop:
+                return self._execute(stop)
+        finally:
+            self.lock.release()
 
     def _execute(self, stop: StopSignals) -> RunResult:
         sim, out_cfg = self.sim, self.scene.output
@@ -395,8 +439,7 @@ class Run:
                 progress.update(steps_done, now - start)
         except Divergence as err:
             status, error = "diverged", str(err)
-            self._checkpoint("last_good.npz")
-            self._frame("last_good.vtu")
+            self._write_last_good(err.step)
         finally:
             progress.close()
         wall = time.perf_counter() - start
@@ -472,16 +515,3 @@ class _Progress:
     def close(self) -> None:
         if self.bar is not None:
             self.bar.close()
-
-
-def first_difference(a, b, path: str = "") -> str:
-    """The key path of the first place where two nested dicts/lists differ, with both values."""
-    if isinstance(a, dict) and isinstance(b, dict):
-        for k in list(a) + [k for k in b if k not in a]:
-            if a.get(k) != b.get(k):
-                return first_difference(a.get(k), b.get(k), f"{path}.{k}" if path else k)
-    if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
-        for i, (x, y) in enumerate(zip(a, b, strict=True)):
-            if x != y:
-                return first_difference(x, y, f"{path}[{i}]")
-    return f"{path} ({a!r} != {b!r})"

@@ -172,8 +172,10 @@ class Body:
     cap_angle: float = key(90.0, "deg", "cap: half-angle from the upward pole", lo=0.0,
                            lo_open=True, hi=180.0)
     file: str = key("", doc="points: a mesh file meshio reads; its points are the particles")
-    specific_gravity: float = key(1.0, doc="s: mass s rho0 l_b^d, base rest density s rho0",
-                                  lo=0.0, lo_open=True)
+    specific_gravity: float = key(1.0, doc="s: mass s rho0 l_b^d, base rest density s rho0 "
+                                  "(at most 1000: a body particle's mass enters the fluid's "
+                                  "pressure sum, and far above the fluid's it makes the fluid's "
+                                  "step vanish)", lo=0.0, lo_open=True, hi=1000.0)
     k: float = key(30.0, "N/m", "spring coefficient", lo=0.0)
     d: float = key(10.0, "N s/m", "damper coefficient", lo=0.0)
     h_spr: float = key(2.1, doc="connection radius over l_b (or over l: `h_spr_of`)", lo=1.0,

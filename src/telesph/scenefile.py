@@ -140,6 +140,8 @@ def _is_vector(tp) -> bool:
 
 def _number(path, value, md, integer=False):
     kind = "an integer" if integer else "a number"
+    if isinstance(value, np.generic):
+        value = value.item()
     if isinstance(value, bool) or not isinstance(value, int | float) or (
             integer and not isinstance(value, int)):
         raise SceneError(path, value, _allowed(md, kind))
@@ -309,6 +311,7 @@ def _cross_checks(scene: Scene) -> None:
         raise SceneError("gravity", scene.gravity, f"allowed a list of {d} numbers (m/s^2)")
     scene.sound_speed()
     _check_dt(scene)
+    _check_plausible(scene)
 
 
 def _check_support(scene: Scene) -> None:
@@ -467,6 +470,47 @@ def _check_dt(scene: Scene) -> None:
                          f"{2 * lim['dt']:.3g}, 0 for adaptive, or set solver.force_dt = true")
 
 
+MAX_STEPS = 1e12  # a run needing more steps than this to reach t_end never ends
+
+
+def _check_plausible(scene: Scene) -> None:
+    """Refuse a scene whose step would be meaningless: a start faster than the divergence
+    bound (it would stop at step 0), or a time step below 1e-12 of t_end."""
+    from .timestep import limits
+
+    bound = scene.solver.max_speed or scene.sound_speed()
+    speeds = [0.0]
+    for kind, items in (("fluid", scene.fluid), ("body", scene.body), ("tap", scene.tap)):
+        for i, item in enumerate(items):
+            if item.velocity:
+                speed = math.sqrt(sum(u * u for u in item.velocity))
+                speeds.append(speed)
+                if speed >= bound:
+                    raise SceneError(f"{kind}[{i}].velocity", list(item.velocity),
+                                     f"speed {speed:.4g} m/s is not below the divergence bound "
+                                     f"{bound:.4g} m/s (solver.max_speed, 0: the sound speed): "
+                                     "the run would stop at step 0")
+    t_end = scene.solver.t_end
+    if scene.solver.dt > 0:
+        dt, key, value, why = scene.solver.dt, "solver.dt", scene.solver.dt, "fixed"
+    else:
+        g = math.sqrt(sum(x * x for x in scene.gravity_vector()))
+        lim = limits(scene.spacing, scene.sound_speed(), scene.material.viscosity,
+                     max(speeds), g, scene.solver.cfl)
+        dt, which = lim["dt"], min((v, n) for n, v in lim.items() if n != "dt")[1]
+        key, value = {"sound": ("material.sound_speed", scene.sound_speed()),
+                      "viscosity": ("material.viscosity", scene.material.viscosity),
+                      "acceleration": ("gravity", list(scene.gravity_vector()))}[which]
+        why = f"the CFL estimate, limited by {which}"
+        if which == "sound" and scene.material.sound_speed == 0:
+            value, why = 0.0, why + (f", with the derived sound speed {scene.sound_speed():.4g}"
+                                     " m/s: 10 x the fastest start speed or 10 sqrt(2 g H)")
+    if t_end / dt > MAX_STEPS:
+        raise SceneError(key, value, f"the run would need about {t_end / dt:.3g} steps of dt = "
+                         f"{dt:.3g} s ({why}) to reach solver.t_end = {t_end:g} s, more than "
+                         f"{MAX_STEPS:g}: it would never end")
+
+
 # -- writing ---------------------------------------------------------------
 
 def to_dict(scene: Scene, resolve: bool = True) -> dict:
@@ -484,8 +528,10 @@ def to_dict(scene: Scene, resolve: bool = True) -> dict:
                     continue
                 out[f.name] = conv(v)
             return out
-        if isinstance(obj, list | tuple):
+        if isinstance(obj, list | tuple | np.ndarray):
             return [conv(v) for v in obj]
+        if isinstance(obj, np.generic):  # numpy scalars are numbers and booleans too
+            return obj.item()
         return obj
 
     out = conv(copy.deepcopy(scene))
@@ -502,3 +548,16 @@ def dumps(scene: Scene) -> str:
     import tomli_w
 
     return tomli_w.dumps(to_dict(scene))
+
+
+def first_difference(a, b, path: str = "") -> str:
+    """The key path of the first place where two nested dicts/lists differ, with both values."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        for k in list(a) + [k for k in b if k not in a]:
+            if a.get(k) != b.get(k):
+                return first_difference(a.get(k), b.get(k), f"{path}.{k}" if path else k)
+    if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            if x != y:
+                return first_difference(x, y, f"{path}[{i}]")
+    return f"{path} ({a!r} != {b!r})"

@@ -8,17 +8,23 @@
 
 from __future__ import annotations
 
+import math
 import time
+from dataclasses import MISSING
 
 import numpy as np
 
-from . import bodies, parallel, timestep
+from . import bodies, parallel, scenefile, timestep
 from .build import build
 from .grid import MAX_CELLS, BucketGrid, cells_over
 from .particles import PHASE_FLUID, PHASE_WALL
-from .scene import Scene
+from .scene import Scene, SceneError
+from .scenefile import first_difference
 from .stages import Stage, plan
 from .taps import Emitter
+
+# solver keys a restored state may differ in: they change no particle and no force
+STATE_FREE_KEYS = ("t_end", "threads", "serial", "sort_every", "skin", "max_memory")
 
 # Search 5^d cells of side h/2: 42 % fewer candidates than 3^d cells of side h,
 # measured 1.7x faster neighbour search on the 50k 3D dam break.
@@ -29,6 +35,9 @@ class Simulation:
     """A scene's particles, its plan of stages, and the clock."""
 
     def __init__(self, scene: Scene):
+        # the checked copy: plain numbers (numpy scalars and arrays given in code become
+        # floats and tuples), every value validated as a scene file's would be
+        scene = scenefile.validate(scenefile.to_dict(scene, resolve=False))
         self.scene = scene
         self.particles, self.k, self.bodies = build(scene)
         self.emitters = [Emitter(tap, self.k.spacing) for tap in scene.tap]
@@ -73,6 +82,8 @@ class Simulation:
         self.v_max = 0.0
         self.a_max = 0.0
         self.warned_dt = False
+        self.cfl_dt = np.inf  # s, the CFL estimate of the last step
+        self.walls_stalled = 0  # steps in a row the walls put back every moving particle
         self.max_speed = scene.solver.max_speed or self.k.sound_speed  # m/s, divergence bound
         self.nb_start = np.zeros(1, dtype=np.int64)
         self.nb_index = np.zeros(0, dtype=np.int32)
@@ -102,9 +113,21 @@ class Simulation:
                 stage.run(self)
 
     def run(self, steps: int | None = None, t_end: float | None = None) -> None:
-        """Step ``steps`` times, or until the time reaches ``t_end`` (s)."""
+        """Step ``steps`` times, or until the time reaches ``t_end`` (s).
+
+        Refuses what the command line refuses (SceneError, a ValueError): no
+        or both arguments, steps not an integer >= 1, t_end not finite and > 0.
+        """
         if steps is None and t_end is None:
             raise ValueError("give steps or t_end")
+        if steps is not None and t_end is not None:
+            raise SceneError("steps", steps, "give steps or t_end, not both")
+        if steps is not None and (isinstance(steps, bool) or not isinstance(
+                steps, int | np.integer) or steps < 1):
+            raise SceneError("steps", steps, "an integer >= 1")
+        if t_end is not None and not (isinstance(t_end, int | float | np.number)
+                                      and math.isfinite(t_end) and t_end > 0):
+            raise SceneError("t_end", t_end, "a finite time > 0 (s)")
         done = 0
         while (steps is None or done < steps) and (t_end is None or self.t < t_end - 1e-12):
             self.step()
@@ -122,10 +145,18 @@ class Simulation:
                                      dtype=np.int64)
         state["taps"] = np.array([[e.t_last, e.travelled, e.emitted] for e in self.emitters],
                                  dtype=np.float64).reshape(-1, 3)
+        state["scene"] = np.frombuffer(scenefile.dumps(self.scene).encode(), dtype=np.uint8)
         return state
 
     def set_state(self, state: dict) -> None:
-        """Restore a state taken by :meth:`get_state` (same scene)."""
+        """Restore a state taken by :meth:`get_state` of the same scene.
+
+        Keys that change neither the particles nor the physics (the end time,
+        threads, serial, memory sort, neighbour skin, output) may differ; any
+        other difference, or particles that do not match this scene's walls
+        and bodies, is refused with a SceneError naming it.
+        """
+        self._check_state(state)
         P = self.particles
         n = len(state["particles/pid"])
         P.reserve(n)
@@ -144,6 +175,36 @@ class Simulation:
         self.list_from_state = self.skin > 0 and len(counters) > 4 and counters[4] == 1
         for e, (t_last, travelled, emitted) in zip(self.emitters, state["taps"], strict=True):
             e.t_last, e.travelled, e.emitted = float(t_last), float(travelled), int(emitted)
+
+    def _check_state(self, state: dict) -> None:
+        """Refuse a state of another scene (see :meth:`set_state`)."""
+        if "scene" in state:  # states since the reliability issue carry their scene
+            import tomllib
+
+            theirs = tomllib.loads(bytes(state["scene"]).decode())
+            ours = scenefile.to_dict(self.scene)
+            for d in (theirs, ours):
+                d.pop("output", None)
+                d.pop("name", None)
+                for k in STATE_FREE_KEYS:
+                    d.get("solver", {}).pop(k, None)
+            if theirs != ours:
+                raise SceneError("state", MISSING, "taken from another scene: it differs at "
+                                 f"{first_difference(theirs, ours)}")
+        P = self.particles
+        phase = np.asarray(state["particles/phase"])
+        mine = P["phase"]
+        for ph, what in [(PHASE_WALL, "wall")] + [(b + 1, f"body {b}")
+                                                  for b in range(len(self.scene.body))]:
+            if np.count_nonzero(phase == ph) != np.count_nonzero(mine == ph):
+                raise SceneError("state", MISSING, f"holds {np.count_nonzero(phase == ph)} "
+                                 f"{what} particles, this scene {np.count_nonzero(mine == ph)}")
+        if phase.max(initial=0) > len(self.scene.body):
+            raise SceneError("state", MISSING, f"holds particles of body {phase.max() - 1}, "
+                             f"this scene has {len(self.scene.body)} bodies")
+        if not self.scene.tap and np.count_nonzero(phase == PHASE_FLUID) != P.count(PHASE_FLUID):
+            raise SceneError("state", MISSING, f"holds {np.count_nonzero(phase == PHASE_FLUID)} "
+                             f"fluid particles, this scene (no taps) {P.count(PHASE_FLUID)}")
 
     # -- time step --------------------------------------------------------
     def dt_limits(self, v_max: float, a_max: float) -> dict[str, float]:

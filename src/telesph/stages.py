@@ -36,9 +36,9 @@ class Divergence(RuntimeError):
         self.step, self.t, self.cause, self.pids = step, t, cause, pids
         self.suggested_dt = suggested_dt
         shown = ", ".join(str(p) for p in pids[:8]) + (" ..." if len(pids) > 8 else "")
-        super().__init__(f"diverged at step {step}, t = {t:.6g} s: {cause}; particles (id) "
-                         f"{shown}; try solver.dt = {suggested_dt:.3g} s or a smaller "
-                         "solver.cfl")
+        which = f"; particles (id) {shown}" if pids else ""
+        super().__init__(f"diverged at step {step}, t = {t:.6g} s: {cause}{which}; try "
+                         f"solver.dt = {suggested_dt:.3g} s or a smaller solver.cfl")
 
 
 @dataclass
@@ -207,6 +207,12 @@ def _time_step(sim: Simulation) -> None:
     if not (np.isfinite(vmax) and np.isfinite(amax)) or vmax > sim.max_speed:
         raise _divergence(sim, vmax)
     lim = sim.dt_limits(vmax, amax)
+    sim.cfl_dt = lim["dt"]
+    if sim.walls_stalled >= STALL_STEPS:
+        raise Divergence(sim.step_count, sim.t, f"the walls put back every moving particle in "
+                         f"{sim.walls_stalled} steps in a row (fixed dt = {sim.fixed_dt:.3g} s, "
+                         f"CFL estimate {lim['dt']:.3g} s): the motion is the walls', not the "
+                         "flow's", [], lim["dt"])
     if sim.fixed_dt > 0:
         sim.dt = sim.fixed_dt
         if sim.fixed_dt > lim["dt"] and not sim.warned_dt:
@@ -244,10 +250,18 @@ def _integrate(sim: Simulation) -> None:
                                sim.dt)
 
 
+STALL_STEPS = 3  # steps in a row in which the walls put back every moving particle
+
+
 def _walls(sim: Simulation) -> None:
     A, k = sim.particles.arrays, sim.k
-    walls.clamp_to_box(A["x"], A["v"], A["phase"], A["pinned"], sim.particles.n, k.box_lo,
-                       k.box_hi, k.dim, sim.scene.walls.model == "free_slip")
+    hits = walls.clamp_to_box(A["x"], A["v"], A["phase"], A["pinned"], sim.particles.n,
+                              k.box_lo, k.box_hi, k.dim, sim.scene.walls.model == "free_slip")
+    # a forced dt far above the CFL estimate can carry every particle through a wall each
+    # step: the walls then make the motion, and the run would report nonsense as completed
+    if sim.fixed_dt > 2.0 * sim.cfl_dt:
+        all_hit = hits >= int(np.count_nonzero(sim.moving()))
+        sim.walls_stalled = sim.walls_stalled + 1 if all_hit else 0
 
 
 def _backstop(sim: Simulation) -> None:

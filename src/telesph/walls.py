@@ -34,7 +34,11 @@ WALL_PRESSURES = ("mirror", "extrapolated")
 
 @parallel_kernel
 def clamp_to_box(x, v, phase, pinned, n, lo, hi, dim, slip):
-    """Step 15: push particles back into [lo, hi]; zero v (slip=False) or its normal part."""
+    """Step 15: push particles back into [lo, hi]; zero v (slip=False) or its normal part.
+
+    Returns the number of particles put back.
+    """
+    hits = 0
     for i in prange(n):
         if phase[i] < 0 or pinned[i]:
             continue
@@ -50,10 +54,13 @@ def clamp_to_box(x, v, phase, pinned, n, lo, hi, dim, slip):
                 hit = True
                 if slip and v[i, ax] > 0.0:
                     v[i, ax] = 0.0
-        if hit and not slip:
-            v[i, 0] = 0.0
-            v[i, 1] = 0.0
-            v[i, 2] = 0.0
+        if hit:
+            hits += 1
+            if not slip:
+                v[i, 0] = 0.0
+                v[i, 1] = 0.0
+                v[i, 2] = 0.0
+    return hits
 
 
 def wall_particle_positions(lo, hi, spacing: float, layers: int, dim: int) -> np.ndarray:
