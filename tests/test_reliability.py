@@ -336,24 +336,19 @@ def _same_run(a: Path, b: Path) -> None:
     assert fa == sorted(p.name for p in (b / "frames").glob("frame_*.vtu"))
 
 
-@pytest.fixture(scope="module")
-def reference(tmp_path_factory):
+def _reference_run(tmp_path_factory, args: tuple) -> tuple[Path, Path]:
+    """TINY run uninterrupted with ``args``: (scene file, run directory)."""
     tmp = tmp_path_factory.mktemp("ref")
     scene = tmp / "tiny.toml"
     scene.write_text(TINY)
     out = tmp / "ref"
-    subprocess.run([*CLI, "run", scene, *LONG, "--out", out], check=True, capture_output=True)
+    subprocess.run([*CLI, "run", scene, *args, "--out", out], check=True, capture_output=True)
     return scene, out
 
 
-def _stop_after(scene: Path, out: Path, delay_s: float, sig=signal.SIGTERM) -> int:
-    proc = subprocess.Popen([*CLI, "run", str(scene), *LONG, "--out", str(out)],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    time.sleep(delay_s)
-    proc.send_signal(sig)
-    _, err = proc.communicate(timeout=120)
-    proc.stderr_text = err
-    return proc.returncode
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    return _reference_run(tmp_path_factory, LONG)
 
 
 def _resume_until_done(scene: Path, out: Path) -> None:
@@ -548,3 +543,179 @@ def test_size_estimate_counts_what_the_build_makes():
             exact = b.shape in ("box", "sheet")
             assert (made == est[f"body[{i}].spacing"]) if exact else (
                 made <= est[f"body[{i}].spacing"]), name
+
+
+# -- one writer per run directory -------------------------------------------------------
+
+BUSY = (*LONG, "--set", "output.frame_interval=0.0005")  # a frame every few steps: seconds
+
+
+@pytest.fixture(scope="module")
+def busy_reference(tmp_path_factory):
+    return _reference_run(tmp_path_factory, BUSY)
+
+
+def _start(scene: Path, out: Path, *extra: str) -> subprocess.Popen:
+    return subprocess.Popen([*CLI, "run", str(scene), *BUSY, "--out", str(out), *extra],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+
+
+def _wait_for_lock(out: Path, proc: subprocess.Popen) -> None:
+    deadline = time.time() + 60
+    while not (out / ".lock").exists() and proc.poll() is None and time.time() < deadline:
+        time.sleep(0.01)
+    assert proc.poll() is None, "the first run ended before the second started"
+
+
+@pytest.mark.parametrize("second", [(), ("--overwrite",), ("--resume",)])
+def test_a_second_writer_is_refused_and_the_first_finishes_untouched(busy_reference,
+                                                                    tmp_path, second):
+    scene, ref = busy_reference
+    out = tmp_path / "shared"
+    first = _start(scene, out)
+    _wait_for_lock(out, first)
+    line = refused("run", scene, *BUSY, "--out", out, *second, key="--out")
+    assert f"pid {first.pid}" in line and "in use" in line
+    _, err = first.communicate(timeout=180)
+    assert first.returncode == 0, err
+    _same_run(ref, out)
+    assert not (out / ".lock").exists()
+
+
+def test_a_stale_lock_of_a_dead_process_is_taken_over(tiny, tmp_path):
+    out = tmp_path / "stale"
+    out.mkdir()
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True).stdout.strip()
+    (out / ".lock").write_text(json.dumps({"pid": int(dead), "host": "here"}) + "\n")
+    code, _, err = telesph("run", tiny, "--steps", "3", "--out", out)
+    assert code == 0, err
+    assert f"pid {dead}" in err and "no longer running" in err
+
+
+# -- runs that end, and nonsense refused -------------------------------------------------
+
+def test_walls_that_make_the_motion_stop_the_run(tiny, tmp_path):
+    code, said, err = telesph("run", tiny, "--set", "solver.dt=1e4", "--set",
+                              "solver.force_dt=true", "--steps", "6", "--out", tmp_path / "o")
+    assert code == 3, err
+    assert "the walls put back every moving particle" in said[0]
+
+
+@pytest.mark.parametrize("sets, key, words", [
+    (("material.sound_speed=1e30",), "material.sound_speed", "never end"),
+    (("fluid[0].velocity=[1e30, 1e30]",), "material.sound_speed", "derived sound speed"),
+    (("fluid[0].velocity=[100.0, 0.0]", "material.sound_speed=20.0"), "fluid[0].velocity",
+     "divergence bound"),
+    (("material.viscosity=1e12",), "material.viscosity", "never end"),
+])
+def test_a_step_that_would_be_meaningless_is_refused(tiny, tmp_path, sets, key, words):
+    args = [a for s in sets for a in ("--set", s)]
+    assert words in refused("run", tiny, *args, "--out", tmp_path / "o", key=key)
+
+
+def test_specific_gravity_is_bounded(tiny_body, tmp_path):
+    refused("run", tiny_body, "--set", "body[0].specific_gravity=1e30", "--out",
+            tmp_path / "o", key="body[0].specific_gravity")
+
+
+# -- the Python API refuses what the command line refuses -----------------------------
+
+def test_api_run_refuses_what_the_command_line_refuses(tiny):
+    from telesph import SceneError, Simulation, scenefile
+
+    sim = Simulation(scenefile.load(str(tiny)))
+    for bad, words in [({"steps": -5}, "an integer >= 1"), ({"steps": 2.5}, "an integer >= 1"),
+                       ({"t_end": float("nan")}, "a finite time > 0"),
+                       ({"t_end": -1.0}, "a finite time > 0"),
+                       ({"steps": 2, "t_end": 1.0}, "not both")]:
+        with pytest.raises(SceneError, match=words):
+            sim.run(**bad)
+    assert sim.step_count == 0
+    sim.run(steps=np.int64(2))
+    assert sim.step_count == 2
+
+
+def test_api_set_state_refuses_another_scenes_state(tiny, tmp_path):
+    from telesph import SceneError, Simulation, scenefile, scenes
+
+    a = Simulation(scenes.dam_break(dim=2, spacing=0.02))
+    b = Simulation(scenes.hydrostatic(dim=2))
+    with pytest.raises(SceneError, match="another scene"):
+        b.set_state(a.get_state())
+    older = {k: v for k, v in a.get_state().items() if k != "scene"}  # an older checkpoint
+    with pytest.raises(SceneError, match="wall particles"):
+        b.set_state(older)
+    # what may differ: the end time, threads, serial, sort cadence, skin
+    c = Simulation(scenefile.load(str(tiny)))
+    c.run(steps=3)
+    d = Simulation(scenefile.load(str(tiny), ["solver.t_end=2", "solver.serial=true",
+                                              "solver.skin=0.2"]))
+    d.set_state(c.get_state())
+    assert d.step_count == 3
+
+
+def test_api_accepts_numpy_numbers_and_arrays():
+    from telesph import Simulation, scenes
+
+    s = scenes.dam_break(dim=2, spacing=0.02)
+    ref = Simulation(scenes.dam_break(dim=2, spacing=0.02))
+    s.dim = np.int64(2)
+    s.fluid[0].lo = np.array([0.0, 0.0])
+    s.fluid[0].hi = np.array(s.fluid[0].hi)
+    s.solver.cfl = np.float64(s.solver.cfl)
+    s.walls.viscosity = np.bool_(True)
+    sim = Simulation(s)
+    sim.run(steps=3)
+    ref.run(steps=3)
+    assert np.array_equal(sim.particles.x, ref.particles.x)
+
+
+def test_sweep_with_a_broken_mesh_is_refused_before_anything_runs(tiny_body, tmp_path):
+    bad = tmp_path / "g.vtu"
+    bad.write_text("not xml")
+    line = refused("sweep", tiny_body, "--set", "body[0].shape=points", "--grid",
+                   f"body[0].file={bad}", "--steps", "2", "--out", tmp_path / "sw",
+                   key="body[0].file")
+    assert "--grid variant" in line and not (tmp_path / "sw").exists()
+
+
+# -- last_good is the last state that passed every check ------------------------------------
+
+FORCED = ("--set", "solver.t_end=1.0", "--set", "solver.dt=0.003", "--set",
+          "solver.force_dt=true", "--set", "solver.threads=1", "--quiet")
+
+
+def test_last_good_is_the_state_of_the_last_step_that_passed(tiny, tmp_path):
+    from telesph.runner import load_checkpoint
+
+    out = tmp_path / "boom"
+    code, said, err = telesph("run", tiny, *FORCED, "--out", out)
+    assert code == 3 and "diverged at step" in said[0], err
+    step = int(said[0].split("diverged at step ")[1].split(",")[0])
+    assert step > 5
+    good = load_checkpoint(out / "checkpoints" / "last_good.npz")
+    assert int(good["counters"][0]) == step
+    # the same run stopped after that many steps: bitwise the same particles and fields
+    code, _, err = telesph("run", tiny, *FORCED, "--steps", step, "--out", tmp_path / "upto")
+    assert code == 0, err
+    same = load_checkpoint(tmp_path / "upto" / "checkpoints" / f"step_{step:09d}.npz")
+    for k in good:
+        if k.startswith("particles/"):
+            assert np.array_equal(good[k], same[k]), k
+
+
+def test_last_good_has_no_non_finite_field_when_the_cause_is_non_finite(tiny, tmp_path):
+    from telesph.runner import load_checkpoint
+
+    out = tmp_path / "nan"
+    code, said, err = telesph("run", tiny, "--set", "material.rest_density=1e-300",
+                              "--out", out, "--quiet")
+    assert code == 3 and "non-finite" in said[0], err
+    good = load_checkpoint(out / "checkpoints" / "last_good.npz")
+    for k, v in good.items():
+        if v.dtype.kind == "f":
+            assert np.isfinite(v).all(), k
+    mesh = meshio.read(out / "frames" / "last_good.vtu")
+    for name, v in mesh.point_data.items():
+        assert np.isfinite(v).all(), name
