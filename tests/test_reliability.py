@@ -706,16 +706,45 @@ def test_last_good_is_the_state_of_the_last_step_that_passed(tiny, tmp_path):
 
 
 def test_last_good_has_no_non_finite_field_when_the_cause_is_non_finite(tiny, tmp_path):
-    from telesph.runner import load_checkpoint
+    from telesph import scenefile
+    from telesph.runner import Run, load_checkpoint
 
-    out = tmp_path / "nan"
-    code, said, err = telesph("run", tiny, "--set", "material.rest_density=1e-300",
-                              "--out", out, "--quiet")
-    assert code == 3 and "non-finite" in said[0], err
-    good = load_checkpoint(out / "checkpoints" / "last_good.npz")
+    run = Run(scenefile.load(str(tiny), ["solver.t_end=1.0"]), tmp_path / "nan", quiet=True)
+    step, poisoned = run.sim.step, []
+
+    def step_with_a_nan_mass():  # a NaN enters at step 10: density, pressure, a turn NaN
+        if run.sim.step_count == 10 and not poisoned:
+            poisoned.append(True)
+            run.sim.particles.arrays["m"][0] = np.nan
+        return step()
+
+    run.sim.step = step_with_a_nan_mass
+    res = run.execute()
+    assert res.status == "diverged" and "non-finite" in res.error and res.steps == 10
+    good = load_checkpoint(tmp_path / "nan" / "checkpoints" / "last_good.npz")
+    assert int(good["counters"][0]) == 10
     for k, v in good.items():
         if v.dtype.kind == "f":
             assert np.isfinite(v).all(), k
-    mesh = meshio.read(out / "frames" / "last_good.vtu")
+    mesh = meshio.read(tmp_path / "nan" / "frames" / "last_good.vtu")
     for name, v in mesh.point_data.items():
         assert np.isfinite(v).all(), name
+
+
+def test_a_stiff_spring_that_would_never_end_is_refused(tiny_body, tmp_path):
+    line = refused("run", tiny_body, "--set", "body[0].k=1e300", "--out", tmp_path / "o",
+                   key="body[0].k")
+    assert "never end" in line and "spring of body 0" in line
+
+
+def test_a_body_that_would_carve_a_block_away_whole_is_refused():
+    from telesph import SceneError, Simulation, scenes
+    from telesph.scene import Body
+
+    s = scenes.dam_break(dim=2, spacing=0.02)
+    s.body = [Body(shape="box", spacing=0.01, lo=(0.0, 0.0), hi=(0.4, 0.8))]
+    with pytest.raises(SceneError, match="carve the block away whole"):
+        Simulation(s)
+    s.body[0].hi = (0.2, 0.8)  # half of it: carved as documented (body.gap)
+    sim = Simulation(s)
+    assert 0 < sim.fluid().sum() < 800

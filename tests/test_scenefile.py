@@ -42,7 +42,7 @@ def test_tiny_scene_loads(tiny):
     (["solver.kernel=gauss"], ["solver.kernel = 'gauss'", "muller", "cubic_spline"]),
     (["fluid[0].spacing=0"], ["fluid[0].spacing = 0", "> 0", "(m)"]),
     (["fluid[0].spacing=-0.01"], ["fluid[0].spacing = -0.01", "> 0"]),
-    (["material.rest_density=0"], ["material.rest_density = 0", "> 0", "kg/m^3"]),
+    (["material.rest_density=0"], ["material.rest_density = 0", ">= 0.001", "kg/m^3"]),
     (["solver.dt=-1e-4"], ["solver.dt = -0.0001", ">= 0"]),
     (["material.viscosity=nan"], ["material.viscosity = nan", "finite"]),
     (["fluid[0].hi=[0.2, inf]"], ["fluid[0].hi[1] = inf", "finite"]),

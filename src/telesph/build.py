@@ -14,6 +14,7 @@ from .grid import BucketGrid
 from .kernels import kernel_constants, lattice_sum
 from .particles import PHASE_FLUID, PHASE_WALL, Particles
 from .scene import Body, Scene, SceneError
+from .scenefile import spring_radius_of
 
 
 @dataclass
@@ -151,9 +152,6 @@ def body_mass(scene: Scene, k: Constants, body: Body) -> tuple[float, float]:
     return m, m * lattice_sum(k.kc, d, body.spacing)
 
 
-def spring_radius(scene: Scene, body: Body) -> float:
-    """The connection radius h_spr (m)."""
-    return body.h_spr * (body.spacing if body.h_spr_of == "body" else scene.spacing)
 
 
 def add_bodies(scene: Scene, k: Constants, particles: Particles) -> BodySet | None:
@@ -172,7 +170,7 @@ def add_bodies(scene: Scene, k: Constants, particles: Particles) -> BodySet | No
         s = particles.add(x, mass=mass, rest_density=rho0, phase=phase, v=body.velocity,
                           pinned=body_pinned(body, x))
         first = int(particles.arrays["pid"][s.start])
-        local = bodies.spring_pairs(x, spring_radius(scene, body))
+        local = bodies.spring_pairs(x, spring_radius_of(scene, body))
         r0 = np.linalg.norm(x[local[:, 1]] - x[local[:, 0]], axis=1)
         group = np.full(len(local), -1, dtype=np.int64)
         for g, act in enumerate(scene.actuation):

@@ -87,7 +87,9 @@ class Walls:
 class Material:
     """The fluid's material and equation of state."""
 
-    rest_density: float = key(1000.0, "kg/m^3", "rest density rho0", lo=0.0, lo_open=True)
+    rest_density: float = key(1000.0, "kg/m^3", "rest density rho0 (1e-3 to 1e6: far outside, "
+                              "p / rho^2 in the pressure force leaves the floating-point range)",
+                              lo=1e-3, hi=1e6)
     viscosity: float = key(0.0, "m^2/s", "kinematic viscosity nu (mu = nu rho0)", lo=0.0)
     sound_speed: float = key(0.0, "m/s", "sound speed c (k_press = c^2); 0: 10 sqrt(2 |g| H), H "
                              "the tallest block, or 10 x the fastest block speed", lo=0.0)

@@ -305,7 +305,8 @@ def _cross_checks(scene: Scene) -> None:
                              "larger than the block: the block holds no particle")
         points.append(pts)
     _check_overlaps(scene, points)
-    _check_bodies(scene)
+    clouds = _check_bodies(scene)
+    _check_carving(scene, points, clouds)
     _check_actuation_and_taps(scene)
     if len(scene.gravity_vector()) != d:
         raise SceneError("gravity", scene.gravity, f"allowed a list of {d} numbers (m/s^2)")
@@ -346,7 +347,27 @@ NEEDS = {"box": ("lo", "hi"), "sphere": ("center", "radius"), "shell": ("center"
          "cap": ("center", "radius"), "sheet": ("center", "size"), "points": ("file",)}
 
 
-def _check_bodies(scene: Scene) -> None:
+def _check_carving(scene: Scene, points: list[np.ndarray], clouds: list) -> None:
+    """Refuse a fluid block that the bodies would carve away whole (build.carve_fluid)."""
+    from scipy.spatial import cKDTree
+
+    if not clouds:
+        return
+    for i, pts in enumerate(points):
+        kept = np.ones(len(pts), bool)
+        tree = cKDTree(pts)
+        for (x, spacing), body in zip(clouds, scene.body, strict=True):
+            reach = 0.5 * (scene.spacing + spacing) + body.gap * scene.spacing
+            for hits in tree.query_ball_point(x, reach - 1e-9 * reach):
+                kept[hits] = False
+        if not kept.any():
+            raise SceneError(f"fluid[{i}]", MISSING, f"all its {len(pts)} particles lie inside "
+                             "a body (closer than (l + l_b)/2 + gap l): the body would carve "
+                             "the block away whole; move or shrink the block or the body")
+
+
+def _check_bodies(scene: Scene) -> list[tuple[np.ndarray, float]]:
+    """Check every body; returns each body's particle positions and spacing."""
     from scipy.spatial import cKDTree
 
     from .build import body_positions
@@ -390,6 +411,7 @@ def _check_bodies(scene: Scene) -> None:
             if np.isfinite(dist).any():
                 raise SceneError(f"body[{j}]", MISSING, f"overlaps body[{i}]: particles closer "
                                  f"than their contact distance {gap:g} m")
+    return clouds
 
 
 def _check_coincident(where: str, x: np.ndarray, spacing: float) -> None:
@@ -473,6 +495,24 @@ def _check_dt(scene: Scene) -> None:
 MAX_STEPS = 1e12  # a run needing more steps than this to reach t_end never ends
 
 
+def _spring_limits(scene: Scene, body) -> tuple[float, float]:
+    """Estimates (s) of the spring and damper step limits of a body's interior particle,
+    0.5 sqrt(m / (n k)) and 0.5 m / (n d), with m = s rho0 l_b^d and n the lattice sites
+    within the connection radius (bodies.spring_dt_limits takes the real springs)."""
+    lb, d = body.spacing, scene.dim
+    mass = body.specific_gravity * scene.material.rest_density * lb**d
+    radius = spring_radius_of(scene, body) / lb
+    springs = max((2.0 * math.floor(radius) + 1.0) ** d - 1.0, 1.0)
+    dt_k = 0.5 * math.sqrt(mass / (springs * body.k)) if body.k > 0 else math.inf
+    dt_d = 0.5 * mass / (springs * body.d) if body.d > 0 else math.inf
+    return dt_k, dt_d
+
+
+def spring_radius_of(scene: Scene, body) -> float:
+    """The connection radius h_spr (m): a ratio of the body's or the fluid's spacing."""
+    return body.h_spr * (body.spacing if body.h_spr_of == "body" else scene.spacing)
+
+
 def _check_plausible(scene: Scene) -> None:
     """Refuse a scene whose step would be meaningless: a start faster than the divergence
     bound (it would stop at step 0), or a time step below 1e-12 of t_end."""
@@ -497,10 +537,15 @@ def _check_plausible(scene: Scene) -> None:
         g = math.sqrt(sum(x * x for x in scene.gravity_vector()))
         lim = limits(scene.spacing, scene.sound_speed(), scene.material.viscosity,
                      max(speeds), g, scene.solver.cfl)
-        dt, which = lim["dt"], min((v, n) for n, v in lim.items() if n != "dt")[1]
-        key, value = {"sound": ("material.sound_speed", scene.sound_speed()),
-                      "viscosity": ("material.viscosity", scene.material.viscosity),
-                      "acceleration": ("gravity", list(scene.gravity_vector()))}[which]
+        names = {"sound": ("material.sound_speed", scene.sound_speed()),
+                 "viscosity": ("material.viscosity", scene.material.viscosity),
+                 "acceleration": ("gravity", list(scene.gravity_vector()))}
+        for i, b in enumerate(scene.body):
+            lim[f"spring of body {i}"], lim[f"damper of body {i}"] = _spring_limits(scene, b)
+            names[f"spring of body {i}"] = (f"body[{i}].k", b.k)
+            names[f"damper of body {i}"] = (f"body[{i}].d", b.d)
+        dt, which = min((v, n) for n, v in lim.items() if n != "dt")
+        key, value = names[which]
         why = f"the CFL estimate, limited by {which}"
         if which == "sound" and scene.material.sound_speed == 0:
             value, why = 0.0, why + (f", with the derived sound speed {scene.sound_speed():.4g}"
