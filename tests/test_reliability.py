@@ -608,10 +608,17 @@ def test_walls_that_make_the_motion_stop_the_run(tiny, tmp_path):
     (("fluid[0].velocity=[100.0, 0.0]", "material.sound_speed=20.0"), "fluid[0].velocity",
      "divergence bound"),
     (("material.viscosity=1e12",), "material.viscosity", "never end"),
+    (("material.rest_density=1e-300",), "material.rest_density", ">= 0.001"),
+    (("solver.t_end=1e30",), "material.sound_speed", "never end"),
 ])
 def test_a_step_that_would_be_meaningless_is_refused(tiny, tmp_path, sets, key, words):
     args = [a for s in sets for a in ("--set", s)]
     assert words in refused("run", tiny, *args, "--out", tmp_path / "o", key=key)
+
+
+def test_an_end_time_given_on_the_command_line_that_never_comes_is_refused(tiny, tmp_path):
+    assert "never end" in refused("run", tiny, "--t-end", "1e30", "--out", tmp_path / "o",
+                                  key="--t-end")
 
 
 def test_specific_gravity_is_bounded(tiny_body, tmp_path):

@@ -180,6 +180,8 @@ class Run:
         self.extra_info = dict(extra_info or {})
         if not (self.t_end > 0 and math.isfinite(self.t_end)):
             raise SceneError("t_end", self.t_end, "a finite time > 0 (s)")
+        if t_end is not None and steps is None:
+            scenefile.check_run_length(scene, self.t_end, given_as="--t-end")
         if steps is not None and (isinstance(steps, bool) or int(steps) != steps or steps < 1):
             raise SceneError("steps", steps, "an integer >= 1")
         self.frames: list[tuple[float, str]] = []

@@ -516,7 +516,6 @@ def spring_radius_of(scene: Scene, body) -> float:
 def _check_plausible(scene: Scene) -> None:
     """Refuse a scene whose step would be meaningless: a start faster than the divergence
     bound (it would stop at step 0), or a time step below 1e-12 of t_end."""
-    from .timestep import limits
 
     bound = scene.solver.max_speed or scene.sound_speed()
     speeds = [0.0]
@@ -530,13 +529,23 @@ def _check_plausible(scene: Scene) -> None:
                                      f"speed {speed:.4g} m/s is not below the divergence bound "
                                      f"{bound:.4g} m/s (solver.max_speed, 0: the sound speed): "
                                      "the run would stop at step 0")
-    t_end = scene.solver.t_end
+    check_run_length(scene, scene.solver.t_end, max(speeds))
+
+
+def check_run_length(scene: Scene, t_end: float, v_max: float = 0.0,
+                     given_as: str | None = None) -> None:
+    """Refuse an end time the run would need more than MAX_STEPS steps to reach.
+
+    ``given_as`` names the key (e.g. ``--t-end``) when t_end is not the scene's own.
+    """
+    from .timestep import limits
+
     if scene.solver.dt > 0:
         dt, key, value, why = scene.solver.dt, "solver.dt", scene.solver.dt, "fixed"
     else:
         g = math.sqrt(sum(x * x for x in scene.gravity_vector()))
         lim = limits(scene.spacing, scene.sound_speed(), scene.material.viscosity,
-                     max(speeds), g, scene.solver.cfl)
+                     v_max, g, scene.solver.cfl)
         names = {"sound": ("material.sound_speed", scene.sound_speed()),
                  "viscosity": ("material.viscosity", scene.material.viscosity),
                  "acceleration": ("gravity", list(scene.gravity_vector()))}
@@ -551,9 +560,11 @@ def _check_plausible(scene: Scene) -> None:
             value, why = 0.0, why + (f", with the derived sound speed {scene.sound_speed():.4g}"
                                      " m/s: 10 x the fastest start speed or 10 sqrt(2 g H)")
     if t_end / dt > MAX_STEPS:
+        if given_as:
+            key, value = given_as, t_end
         raise SceneError(key, value, f"the run would need about {t_end / dt:.3g} steps of dt = "
-                         f"{dt:.3g} s ({why}) to reach solver.t_end = {t_end:g} s, more than "
-                         f"{MAX_STEPS:g}: it would never end")
+                         f"{dt:.3g} s ({why}) to reach {given_as or 'solver.t_end'} = "
+                         f"{t_end:g} s, more than {MAX_STEPS:g}: it would never end")
 
 
 # -- writing ---------------------------------------------------------------
