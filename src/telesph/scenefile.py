@@ -63,7 +63,7 @@ def _read_text(path: Path) -> str:
     try:
         data = path.read_bytes()
     except OSError as err:
-        raise SceneError("SCENE", str(path), f"cannot be read: {err.strerror}") from None
+        raise SceneError("SCENE", str(path), f"cannot be read: {err.strerror or err}") from None
     try:
         return data.decode("utf-8-sig")
     except UnicodeDecodeError as err:
@@ -502,7 +502,7 @@ def _spring_limits(scene: Scene, body) -> tuple[float, float]:
     lb, d = body.spacing, scene.dim
     mass = body.specific_gravity * scene.material.rest_density * lb**d
     radius = spring_radius_of(scene, body) / lb
-    springs = max((2.0 * math.floor(radius) + 1.0) ** d - 1.0, 1.0)
+    springs = max(sizes.power_or_inf(2.0 * math.floor(radius) + 1.0, d) - 1.0, 1.0)
     dt_k = 0.5 * math.sqrt(mass / (springs * body.k)) if body.k > 0 else math.inf
     dt_d = 0.5 * mass / (springs * body.d) if body.d > 0 else math.inf
     return dt_k, dt_d
@@ -516,7 +516,6 @@ def spring_radius_of(scene: Scene, body) -> float:
 def _check_plausible(scene: Scene) -> None:
     """Refuse a scene whose step would be meaningless: a start faster than the divergence
     bound (it would stop at step 0), or a time step below 1e-12 of t_end."""
-
     bound = scene.solver.max_speed or scene.sound_speed()
     speeds = [0.0]
     for kind, items in (("fluid", scene.fluid), ("body", scene.body), ("tap", scene.tap)):
@@ -559,10 +558,11 @@ def check_run_length(scene: Scene, t_end: float, v_max: float = 0.0,
         if which == "sound" and scene.material.sound_speed == 0:
             value, why = 0.0, why + (f", with the derived sound speed {scene.sound_speed():.4g}"
                                      " m/s: 10 x the fastest start speed or 10 sqrt(2 g H)")
-    if t_end / dt > MAX_STEPS:
+    if not dt > 0 or t_end / dt > MAX_STEPS:  # dt may underflow to 0
         if given_as:
             key, value = given_as, t_end
-        raise SceneError(key, value, f"the run would need about {t_end / dt:.3g} steps of dt = "
+        steps = t_end / dt if dt > 0 else math.inf
+        raise SceneError(key, value, f"the run would need about {steps:.3g} steps of dt = "
                          f"{dt:.3g} s ({why}) to reach {given_as or 'solver.t_end'} = "
                          f"{t_end:g} s, more than {MAX_STEPS:g}: it would never end")
 

@@ -56,7 +56,7 @@ def _floor(x: float) -> float:
     return float(math.floor(x)) if math.isfinite(x) else math.inf
 
 
-def _power(base: float, exponent: int) -> float:
+def power_or_inf(base: float, exponent: int) -> float:
     """base ** exponent, inf where it overflows (float ** int raises OverflowError)."""
     try:
         return float(base) ** exponent
@@ -84,7 +84,7 @@ def body_count(body: Body, dim: int) -> tuple[float, float]:
         n = _prod(axis_counts(body.lo, body.hi, s))
         return n, n
     if body.shape == "sphere":
-        sites = _power(2.0 * _floor(body.radius / s) + 1.0, dim)
+        sites = power_or_inf(2.0 * _floor(body.radius / s) + 1.0, dim)
         return sites, sites
     if body.shape in ("shell", "cap"):
         n = 0.0
@@ -92,7 +92,7 @@ def body_count(body: Body, dim: int) -> tuple[float, float]:
             r = body.radius - k * s
             if r <= 0:
                 break
-            ring = 2 * math.pi * r / s if dim == 2 else 4 * math.pi * _power(r / s, 2)
+            ring = 2 * math.pi * r / s if dim == 2 else 4 * math.pi * power_or_inf(r / s, 2)
             n += max(ring, 1.0)
         return n, n
     if body.shape == "sheet" and body.size is not None:
@@ -103,7 +103,7 @@ def body_count(body: Body, dim: int) -> tuple[float, float]:
 
 def lattice_sum_sites(h: float, spacing: float, dim: int) -> float:
     """Points of the lattice sum of a body's rest density (:func:`kernels.lattice_sum`)."""
-    return _power(2.0 * (-_floor(-h / spacing) + 1) + 1.0, dim)
+    return power_or_inf(2.0 * (-_floor(-h / spacing) + 1) + 1.0, dim)
 
 
 def wall_count(scene: Scene, layers: int) -> tuple[float, float]:
@@ -120,7 +120,7 @@ def tap_count(scene: Scene) -> dict[str, float]:
     l = scene.spacing
     out = {}
     for i, t in enumerate(scene.tap):
-        sites = _power(2.0 * _floor(t.radius / l) + 1.0, scene.dim - 1)
+        sites = power_or_inf(2.0 * _floor(t.radius / l) + 1.0, scene.dim - 1)
         speed = math.sqrt(sum(u * u for u in t.velocity))
         layers = speed * max(t.end - t.start, 0.0) / l + 1.0
         out[f"tap[{i}]"] = sites * layers
