@@ -755,3 +755,10 @@ def test_a_body_that_would_carve_a_block_away_whole_is_refused():
     s.body[0].hi = (0.2, 0.8)  # half of it: carved as documented (body.gap)
     sim = Simulation(s)
     assert 0 < sim.fluid().sum() < 800
+
+
+def test_a_refusal_found_while_building_names_the_file_too(tmp_path):
+    """The fuzzer's find: an actuation selecting no spring is only seen when the springs exist."""
+    line = refused("run", "jellyfish_3d", "--set", "actuation[0].region_hi=[16.0, 16.0, 1e-300]",
+                   "--steps", "2", "--out", tmp_path / "o", key="actuation[0]")
+    assert "built-in scene jellyfish_3d" in line

@@ -199,6 +199,8 @@ def main(argv: list[str] | None = None) -> int:
             warnings.simplefilter("default")
             return args.func(args)
     except SceneError as err:
+        if getattr(args, "scene", None) and not err.key.startswith(("-", "SCENE", "TOML")):
+            err.at(scenefile.source_of(args.scene))  # found while building: name the file too
         print(f"telesph: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:  # before the run's handler, or a second Ctrl-C

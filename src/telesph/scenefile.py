@@ -58,6 +58,14 @@ def read_raw(scene: str) -> tuple[dict, str]:
         raise SceneError("TOML", MISSING, f"not valid TOML: {err}", source) from None
 
 
+def source_of(scene: str) -> str:
+    """The label a scene's errors carry: its file path, or 'built-in scene NAME'."""
+    path = Path(scene)
+    if path.suffix == ".toml" or path.exists() or scene not in builtin_names():
+        return str(path)
+    return f"built-in scene {scene}"
+
+
 def _read_text(path: Path) -> str:
     """A scene file's text: UTF-8, with or without a byte-order mark."""
     try:
