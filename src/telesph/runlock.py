@@ -8,6 +8,7 @@ over with a message saying whose it was.
 
 from __future__ import annotations
 
+import errno
 import fcntl
 import json
 import logging
@@ -35,7 +36,12 @@ class RunLock:
             fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError:
+            except OSError as err:
+                if err.errno not in (errno.EAGAIN, errno.EACCES, errno.EWOULDBLOCK):
+                    # a file system without locks: run, but say the guard is off
+                    log.warning("%s cannot be locked (%s): running without the one-writer "
+                                "guard", self.path, err.strerror or err)
+                    break
                 holder = _describe(_read(fd))
                 os.close(fd)
                 raise SceneError("--out", str(self.path.parent), f"in use by {holder}: one "
