@@ -762,3 +762,14 @@ def test_a_refusal_found_while_building_names_the_file_too(tmp_path):
     line = refused("run", "jellyfish_3d", "--set", "actuation[0].region_hi=[16.0, 16.0, 1e-300]",
                    "--steps", "2", "--out", tmp_path / "o", key="actuation[0]")
     assert "built-in scene jellyfish_3d" in line
+
+
+def test_api_run_directory_refuses_bad_lengths(tiny, tmp_path):
+    from telesph import SceneError, scenefile
+    from telesph.runner import Run
+
+    sc = scenefile.load(str(tiny))
+    for bad in [{"steps": "3"}, {"steps": 2.5}, {"steps": 0}, {"t_end": "1"}, {"t_end": True}]:
+        with pytest.raises(SceneError):
+            Run(sc, tmp_path / "o", **bad)
+    assert not (tmp_path / "o").exists()  # refused before the directory was made

@@ -175,6 +175,9 @@ class Run:
         self.source = source
         self.overrides = tuple(overrides)
         self.steps = steps
+        if t_end is not None and (isinstance(t_end, bool) or not isinstance(
+                t_end, int | float | np.number)):
+            raise SceneError("t_end", t_end, "a finite time > 0 (s)")
         self.t_end = scene.solver.t_end if t_end is None else float(t_end)
         self.quiet = quiet
         self.extra_info = dict(extra_info or {})
@@ -182,7 +185,8 @@ class Run:
             raise SceneError("t_end", self.t_end, "a finite time > 0 (s)")
         if t_end is not None and steps is None:
             scenefile.check_run_length(scene, self.t_end, given_as="--t-end")
-        if steps is not None and (isinstance(steps, bool) or int(steps) != steps or steps < 1):
+        if steps is not None and (isinstance(steps, bool) or not isinstance(
+                steps, int | np.integer) or steps < 1):
             raise SceneError("steps", steps, "an integer >= 1")
         self.frames: list[tuple[float, str]] = []
         self.next_frame = 0.0
