@@ -79,7 +79,8 @@ def mutate(raw: dict, rng: np.random.Generator) -> tuple[str, dict]:
     kind = kinds[rng.integers(len(kinds))]
     name = ".".join(str(p) for p in path)
     if kind == "number":
-        new = _number_mutations(value)[rng.integers(len(_number_mutations(value)))]
+        choices = _number_mutations(value)
+        new = choices[rng.integers(len(choices))]
         parent[key] = new
         return f"{name}: {value!r} -> {new!r}", out
     if kind == "type":

@@ -15,6 +15,7 @@ from .kernels import kernel_constants, lattice_sum
 from .particles import PHASE_FLUID, PHASE_WALL, Particles
 from .scene import Body, Scene, SceneError
 from .scenefile import spring_radius_of
+from .sizes import axis_counts
 
 
 @dataclass
@@ -42,10 +43,8 @@ class Constants:
 
 def lattice_points(lo, hi, spacing: float) -> np.ndarray:
     """Sites lo + (k + 1/2) spacing inside the box [lo, hi]; (k, dim) m."""
-    axes = []
-    for a, b in zip(lo, hi, strict=True):
-        count = int(math.floor((b - a) / spacing + 1e-9))
-        axes.append(a + (np.arange(count) + 0.5) * spacing)
+    axes = [a + (np.arange(int(count)) + 0.5) * spacing
+            for a, count in zip(lo, axis_counts(lo, hi, spacing), strict=True)]
     grids = np.meshgrid(*axes, indexing="ij")
     return np.stack([g.ravel() for g in grids], axis=1)
 

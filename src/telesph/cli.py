@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import math
 import sys
 import warnings
 from pathlib import Path
@@ -54,12 +53,7 @@ def cmd_show(args) -> int:
 
 def _check_length(args) -> None:
     """--steps and --t-end: at most one, each in range (an infinite end never comes)."""
-    if args.steps is not None and args.t_end is not None:
-        raise SceneError("--steps", args.steps, "give --steps or --t-end, not both")
-    if args.t_end is not None and not (args.t_end > 0 and math.isfinite(args.t_end)):
-        raise SceneError("--t-end", args.t_end, "a finite time > 0 (s)")
-    if args.steps is not None and args.steps < 1:
-        raise SceneError("--steps", args.steps, "an integer >= 1")
+    scenefile.check_length(args.steps, args.t_end, keys=("--steps", "--t-end"))
     if args.out is not None and not args.out.strip():
         raise SceneError("--out", args.out, "a folder name (leave --out out for the default)")
 

@@ -175,19 +175,14 @@ class Run:
         self.source = source
         self.overrides = tuple(overrides)
         self.steps = steps
-        if t_end is not None and (isinstance(t_end, bool) or not isinstance(
-                t_end, int | float | np.number)):
-            raise SceneError("t_end", t_end, "a finite time > 0 (s)")
+        scenefile.check_length(steps, t_end, exclusive=False)  # with both, steps end it
         self.t_end = scene.solver.t_end if t_end is None else float(t_end)
         self.quiet = quiet
         self.extra_info = dict(extra_info or {})
-        if not (self.t_end > 0 and math.isfinite(self.t_end)):
+        if not (self.t_end > 0 and math.isfinite(self.t_end)):  # a scene never validated
             raise SceneError("t_end", self.t_end, "a finite time > 0 (s)")
         if t_end is not None and steps is None:
             scenefile.check_run_length(scene, self.t_end, given_as="--t-end")
-        if steps is not None and (isinstance(steps, bool) or not isinstance(
-                steps, int | np.integer) or steps < 1):
-            raise SceneError("steps", steps, "an integer >= 1")
         self.frames: list[tuple[float, str]] = []
         self.next_frame = 0.0
         self.skipped_checkpoints: list[str] = []

@@ -503,6 +503,22 @@ def _check_dt(scene: Scene) -> None:
 MAX_STEPS = 1e12  # a run needing more steps than this to reach t_end never ends
 
 
+def check_length(steps, t_end, keys: tuple[str, str] = ("steps", "t_end"),
+                 exclusive: bool = True) -> None:
+    """Refuse a run length: steps not an integer >= 1, t_end not a finite time > 0, or
+    both given (``exclusive``). ``keys`` name them as the caller's user wrote them (the
+    command line's ``--steps`` / ``--t-end``, the API's ``steps`` / ``t_end``)."""
+    steps_key, t_end_key = keys
+    if exclusive and steps is not None and t_end is not None:
+        raise SceneError(steps_key, steps, f"give {steps_key} or {t_end_key}, not both")
+    if t_end is not None and (isinstance(t_end, bool) or not isinstance(
+            t_end, int | float | np.number) or not (math.isfinite(t_end) and t_end > 0)):
+        raise SceneError(t_end_key, t_end, "a finite time > 0 (s)")
+    if steps is not None and (isinstance(steps, bool) or not isinstance(
+            steps, int | np.integer) or steps < 1):
+        raise SceneError(steps_key, steps, "an integer >= 1")
+
+
 def _spring_limits(scene: Scene, body) -> tuple[float, float]:
     """Estimates (s) of the spring and damper step limits of a body's interior particle,
     0.5 sqrt(m / (n k)) and 0.5 m / (n d), with m = s rho0 l_b^d and n the lattice sites

@@ -8,7 +8,6 @@
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import MISSING
 
@@ -120,14 +119,7 @@ class Simulation:
         """
         if steps is None and t_end is None:
             raise ValueError("give steps or t_end")
-        if steps is not None and t_end is not None:
-            raise SceneError("steps", steps, "give steps or t_end, not both")
-        if steps is not None and (isinstance(steps, bool) or not isinstance(
-                steps, int | np.integer) or steps < 1):
-            raise SceneError("steps", steps, "an integer >= 1")
-        if t_end is not None and not (isinstance(t_end, int | float | np.number)
-                                      and math.isfinite(t_end) and t_end > 0):
-            raise SceneError("t_end", t_end, "a finite time > 0 (s)")
+        scenefile.check_length(steps, t_end)
         done = 0
         while (steps is None or done < steps) and (t_end is None or self.t < t_end - 1e-12):
             self.step()

@@ -14,7 +14,7 @@ import math
 import os
 from dataclasses import MISSING, dataclass, field
 
-from .grid import MAX_CELLS
+from .grid import MAX_CELLS, cells_over
 from .scene import Body, Scene, SceneError
 
 MAX_PARTICLES = 2**31 - 1  # neighbour lists hold int32 particle indices
@@ -129,10 +129,11 @@ def tap_count(scene: Scene) -> dict[str, float]:
 
 def grid_cells(scene: Scene) -> float:
     """Cells of the bucket grid over the domain (capped as the grid caps them)."""
-    h = scene.support * (1.0 + scene.solver.skin)
-    cs = h / 2.0  # the solver's grid reach is 2
-    cells = _prod(_floor((b - a + 4.0 * scene.support) / cs) + 1
-                  for a, b in zip(scene.domain.lo, scene.domain.hi, strict=True))
+    h = scene.support
+    margin = 2.0 * h  # the solver's grid: the domain +- 2 h, cells of (1 + skin) h / 2
+    lo = [a - margin for a in scene.domain.lo]
+    hi = [b + margin for b in scene.domain.hi]
+    cells = cells_over(scene.dim, h * (1.0 + scene.solver.skin) / 2.0, lo, hi)
     return min(cells, float(MAX_CELLS))
 
 
