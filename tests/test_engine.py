@@ -10,7 +10,8 @@ import telesph
 from telesph import Simulation, scenes
 from telesph.parallel import ParallelKernel
 from telesph.particles import Particles
-from telesph.walls import clamp_to_box, wall_particle_positions
+from telesph.shapes import wall_particle_positions
+from telesph.walls import clamp_to_box
 
 
 def dam(precision="float64", **solver):

@@ -526,8 +526,9 @@ def test_size_estimate_counts_what_the_build_makes():
     """Exact for lattice blocks, boxes, sheets and wall layers; an upper bound for the rest
     (spheres, shells and caps are cut from larger sets); every built-in scene."""
     from telesph import scenefile, sizes
-    from telesph.build import build, wall_layers
+    from telesph.build import build
     from telesph.particles import PHASE_FLUID, PHASE_WALL
+    from telesph.shapes import wall_layers
 
     for name in scenefile.builtin_names():
         sc = scenefile.load(name)

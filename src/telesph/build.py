@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import MISSING, dataclass
 
 import numpy as np
@@ -14,8 +13,7 @@ from .grid import BucketGrid
 from .kernels import kernel_constants, lattice_sum
 from .particles import PHASE_FLUID, PHASE_WALL, Particles
 from .scene import Body, Scene, SceneError
-from .scenefile import spring_radius_of
-from .sizes import axis_counts
+from .scenefile import check, spring_radius_of
 
 
 @dataclass
@@ -39,14 +37,6 @@ class Constants:
     fluid_mass: float  # kg
     box_lo: np.ndarray  # (3,) m
     box_hi: np.ndarray  # (3,) m
-
-
-def lattice_points(lo, hi, spacing: float) -> np.ndarray:
-    """Sites lo + (k + 1/2) spacing inside the box [lo, hi]; (k, dim) m."""
-    axes = [a + (np.arange(int(count)) + 0.5) * spacing
-            for a, count in zip(lo, axis_counts(lo, hi, spacing), strict=True)]
-    grids = np.meshgrid(*axes, indexing="ij")
-    return np.stack([g.ravel() for g in grids], axis=1)
 
 
 def constants(scene: Scene) -> Constants:
@@ -76,19 +66,10 @@ def constants(scene: Scene) -> Constants:
     )
 
 
-def wall_layers(scene: Scene) -> int:
-    """Wall-particle layers: as given, or enough to cover the kernel support."""
-    if scene.walls.layers > 0:
-        return scene.walls.layers
-    return int(math.ceil(scene.support / scene.spacing - 1e-9))
-
-
 def add_wall_particles(scene: Scene, k: Constants, particles: Particles) -> None:
     """Static wall particles outside the box faces, with mass rho0 V_b."""
-    from .walls import wall_particle_positions
-
-    pts = wall_particle_positions(scene.domain.lo, scene.domain.hi, scene.spacing,
-                                  wall_layers(scene), scene.dim)
+    pts = shapes.wall_particle_positions(scene.domain.lo, scene.domain.hi, scene.spacing,
+                                         shapes.wall_layers(scene), scene.dim)
     rho0 = scene.material.rest_density
     s = particles.add(pts, mass=k.fluid_mass, rest_density=rho0, phase=PHASE_WALL)
     if scene.walls.volume == "akinci":
@@ -110,32 +91,6 @@ def add_wall_particles(scene: Scene, k: Constants, particles: Particles) -> None
         particles.arrays["vol"][s] = inv
 
 
-def body_positions(body: Body, dim: int) -> np.ndarray:
-    """Initial particle positions (k, dim) of one body, m."""
-    if body.shape == "box":
-        return shapes.box(body.lo, body.hi, body.spacing)
-    if body.shape == "sphere":
-        return shapes.sphere(body.center, body.radius, body.spacing)
-    if body.shape in ("shell", "cap"):
-        angle = body.cap_angle if body.shape == "cap" else 180.0
-        return shapes.shell(body.center, body.radius, body.layers, body.spacing, dim, angle)
-    if body.shape == "sheet":
-        return shapes.sheet(body.center, body.size, body.layers, body.spacing)
-    return shapes.from_file(body.file, dim)
-
-
-def body_pinned(body: Body, x: np.ndarray) -> np.ndarray:
-    """Mask of the body's pinned particles."""
-    if body.pin == "rim":
-        if body.shape == "sheet":
-            return shapes.sheet_rim(x, body.center, body.size, body.spacing)
-        return shapes.cap_rim(x, body.center, body.spacing)
-    if body.pin == "region":
-        lo, hi = np.asarray(body.pin_lo), np.asarray(body.pin_hi)
-        return np.all((x >= lo) & (x <= hi), axis=1)
-    return np.zeros(len(x), bool)
-
-
 def body_mass(scene: Scene, k: Constants, body: Body) -> tuple[float, float]:
     """Particle mass (kg) and base rest density (kg/m^3) of a body (METHOD.md 7.1).
 
@@ -151,9 +106,8 @@ def body_mass(scene: Scene, k: Constants, body: Body) -> tuple[float, float]:
     return m, m * lattice_sum(k.kc, d, body.spacing)
 
 
-
-
-def add_bodies(scene: Scene, k: Constants, particles: Particles) -> BodySet | None:
+def add_bodies(scene: Scene, k: Constants, particles: Particles,
+               positions: list[np.ndarray]) -> BodySet | None:
     """Create every body's particles and the spring network (built once, cKDTree)."""
     if not scene.body:
         return None
@@ -162,12 +116,11 @@ def add_bodies(scene: Scene, k: Constants, particles: Particles) -> BodySet | No
     per_phase = {name: np.zeros(nb + 1, dtype=np.int8) for name in
                  ("exact_rate", "lower_f", "lower_b", "lower_v", "body_pressure", "collide")}
     kk, dd, diam = np.zeros(nb + 1), np.zeros(nb + 1), np.zeros(nb + 1)
-    for bi, body in enumerate(scene.body):
+    for bi, (body, x) in enumerate(zip(scene.body, positions, strict=True)):
         phase = bi + 1
-        x = body_positions(body, scene.dim)
         mass, rho0 = body_mass(scene, k, body)
         s = particles.add(x, mass=mass, rest_density=rho0, phase=phase, v=body.velocity,
-                          pinned=body_pinned(body, x))
+                          pinned=shapes.body_pinned(body, x))
         first = int(particles.arrays["pid"][s.start])
         local = bodies.spring_pairs(x, spring_radius_of(scene, body))
         r0 = np.linalg.norm(x[local[:, 1]] - x[local[:, 0]], axis=1)
@@ -228,20 +181,20 @@ def carve_fluid(scene: Scene, particles: Particles) -> None:
 
 
 def build(scene: Scene) -> tuple[Particles, Constants, BodySet | None]:
-    """Check a scene and create its particles: fluid blocks, bodies, then wall particles."""
-    scene.check()
+    """Check a typed scene (:func:`scenefile.check`, once per scene) and create its
+    particles: fluid blocks, bodies, then wall particles."""
+    geometry = check(scene)
     k = constants(scene)
     dtype = np.float32 if scene.solver.precision == "float32" else np.float64
     particles = Particles(scene.dim, dtype=dtype)
     rho0 = scene.material.rest_density
-    for b in scene.fluid:
-        pts = lattice_points(b.lo, b.hi, b.spacing)
+    for b, pts in zip(scene.fluid, geometry.fluid, strict=True):
         if b.spacing == scene.spacing:
             mass = k.fluid_mass
         else:
             mass = k.fluid_mass * (b.spacing / scene.spacing) ** scene.dim
         particles.add(pts, mass=mass, rest_density=rho0, phase=PHASE_FLUID, v=b.velocity)
-    body_set = add_bodies(scene, k, particles)
+    body_set = add_bodies(scene, k, particles, geometry.body)
     if body_set is not None:
         carve_fluid(scene, particles)
     if scene.walls.model == "particles":

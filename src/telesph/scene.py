@@ -322,12 +322,6 @@ class Scene:
                              "c > 0 (m/s)")
         return c
 
-    def check(self) -> None:
-        """Raise :class:`SceneError` on the first value the solver cannot use."""
-        from .scenefile import to_dict, validate
-
-        validate(to_dict(self, resolve=False))
-
 
 def scene_fields(cls) -> list:
     """The dataclass fields of a scene section, in declaration order."""

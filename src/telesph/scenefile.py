@@ -23,8 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import sizes
-from .scene import Domain, FluidBlock, Scene, SceneError
+from . import shapes, sizes
+from .scene import Domain, Scene, SceneError
 
 BUILTIN_PACKAGE = "telesph.scenes_data"
 
@@ -249,6 +249,14 @@ def _section(path: str, raw, cls, dim: int):
 
 def validate(raw: dict, source: str | None = None) -> Scene:
     """Turn a raw scene dict into a checked :class:`Scene`, or raise :class:`SceneError`."""
+    scene = typed(raw, source)
+    check(scene, source)
+    return scene
+
+
+def typed(raw: dict, source: str | None = None) -> Scene:
+    """The :class:`Scene` of a raw dict with every key's type, range and allowed values
+    checked, not yet the checks across keys (:func:`check`)."""
     try:
         if not isinstance(raw, dict):
             raise SceneError("scene", raw, "a table")
@@ -256,17 +264,38 @@ def validate(raw: dict, source: str | None = None) -> Scene:
         if "dim" not in raw:
             raise SceneError("dim", MISSING, "required: 2 or 3")
         dim = _number("dim", raw["dim"], dim_md, integer=True)
-        scene = _section("", raw, Scene, dim)
-        _cross_checks(scene)
-        return scene
+        return _section("", raw, Scene, dim)
     except SceneError as err:
         raise err.at(source) from None
 
 
-def _lattice(block: FluidBlock) -> np.ndarray:
-    from .build import lattice_points
+_last_checked: dict = {}  # the fingerprint and geometry of the scene checked last
 
-    return lattice_points(block.lo, block.hi, block.spacing)
+
+def check(scene: Scene, source: str | None = None) -> shapes.Geometry:
+    """The checks across keys of a typed scene (domain, blocks, bodies, sizes, time step);
+    returns its geometry (fluid and body positions, read-only), which the build uses.
+
+    The last scene checked is remembered by its content (and its mesh files' size and
+    time), so a scene loaded and then built is checked and its geometry made once.
+    """
+    key = _fingerprint(scene)
+    if _last_checked.get("key") != key:
+        _last_checked.clear()
+        try:
+            geometry = _cross_checks(scene)
+        except SceneError as err:
+            raise err.at(source) from None
+        for arr in geometry.fluid + geometry.body:
+            arr.flags.writeable = False
+        _last_checked.update(key=key, geometry=geometry)
+    return _last_checked["geometry"]
+
+
+def _fingerprint(scene: Scene) -> str:
+    files = [(b.file, *(lambda st: (st.st_size, st.st_mtime_ns))(Path(b.file).stat()))
+             for b in scene.body if b.shape == "points" and Path(b.file).is_file()]
+    return repr((to_dict(scene, resolve=False), files))
 
 
 def _cross_checks(scene: Scene) -> None:
@@ -302,12 +331,10 @@ def _cross_checks(scene: Scene) -> None:
                                  f"{dom.hi[ax]:g} (m)")
     _check_support(scene)
     _check_threads(scene)
-    from .build import wall_layers
-
-    sizes.check(scene, wall_layers(scene))  # before any lattice is allocated
+    sizes.check(scene, shapes.wall_layers(scene))  # before any lattice is allocated
     points = []
     for i, b in enumerate(scene.fluid):
-        pts = _lattice(b)
+        pts = shapes.lattice_points(b.lo, b.hi, b.spacing)
         if len(pts) == 0:
             raise SceneError(f"fluid[{i}].spacing", b.spacing,
                              "larger than the block: the block holds no particle")
@@ -321,6 +348,7 @@ def _cross_checks(scene: Scene) -> None:
     scene.sound_speed()
     _check_dt(scene)
     _check_plausible(scene)
+    return shapes.Geometry(fluid=points, body=[x for x, _ in clouds])
 
 
 def _check_support(scene: Scene) -> None:
@@ -378,9 +406,6 @@ def _check_bodies(scene: Scene) -> list[tuple[np.ndarray, float]]:
     """Check every body; returns each body's particle positions and spacing."""
     from scipy.spatial import cKDTree
 
-    from .build import body_positions
-    from .shapes import MeshFileError
-
     d = scene.dim
     lo, hi = np.asarray(scene.domain.lo), np.asarray(scene.domain.hi)
     clouds = []
@@ -400,8 +425,8 @@ def _check_bodies(scene: Scene) -> list[tuple[np.ndarray, float]]:
             raise SceneError(f"{where}.ldens", b.ldens, "needs solver.density = 'volume' (the "
                              "rest volume enters the density sum only there)")
         try:
-            x = body_positions(b, d)
-        except MeshFileError as err:
+            x = shapes.body_positions(b, d)
+        except shapes.MeshFileError as err:
             raise SceneError(f"{where}.file", b.file, str(err)) from None
         if len(x) < 2:
             raise SceneError(where, MISSING, f"holds {len(x)} particle(s): at least 2 are needed; "

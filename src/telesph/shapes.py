@@ -1,22 +1,37 @@
-"""Particle positions of body shapes (m), and the rim of a sheet or cap.
+"""A scene's geometry: the particle positions (m) of fluid blocks, bodies and walls.
 
-Every function returns an (k, dim) float64 array. Lattice shapes (box,
-sphere, sheet) sit on a regular lattice of the body spacing; shells and caps
-put each layer on a sphere (3D: Fibonacci points) or circle (2D) of its own
-radius, at about the body spacing.
+Every position function returns an (k, dim) float64 array. Fluid blocks and
+the lattice shapes (box, sphere, sheet) sit on a regular lattice of their
+spacing; shells and caps put each layer on a sphere (3D: Fibonacci points)
+or circle (2D) of its own radius, at about the body spacing; wall particles
+continue the fluid lattice outside the box. :func:`geometry` makes a
+scene's fluid and body positions once, for the checks and the build alike.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+from .sizes import axis_counts
+
+if TYPE_CHECKING:
+    from .scene import Body, Scene
+
+
+def lattice_points(lo, hi, spacing: float) -> np.ndarray:
+    """Sites lo + (k + 1/2) spacing inside the box [lo, hi]; (k, dim) m."""
+    axes = [a + (np.arange(int(count)) + 0.5) * spacing
+            for a, count in zip(lo, axis_counts(lo, hi, spacing), strict=True)]
+    grids = np.meshgrid(*axes, indexing="ij")
+    return np.stack([g.ravel() for g in grids], axis=1)
 
 
 def box(lo, hi, spacing: float) -> np.ndarray:
     """Lattice sites lo + (k + 1/2) spacing inside the box [lo, hi]."""
-    from .build import lattice_points
-
     return lattice_points(lo, hi, spacing)
 
 
@@ -92,6 +107,69 @@ def cap_rim(x: np.ndarray, center, spacing: float) -> np.ndarray:
     r = np.linalg.norm(rel, axis=1)
     angle = np.arccos(np.clip(rel[:, -1] / np.maximum(r, 1e-300), -1, 1))
     return r * (angle.max() - angle) < spacing
+
+
+def body_positions(body: Body, dim: int) -> np.ndarray:
+    """Initial particle positions (k, dim) of one body, m."""
+    if body.shape == "box":
+        return box(body.lo, body.hi, body.spacing)
+    if body.shape == "sphere":
+        return sphere(body.center, body.radius, body.spacing)
+    if body.shape in ("shell", "cap"):
+        angle = body.cap_angle if body.shape == "cap" else 180.0
+        return shell(body.center, body.radius, body.layers, body.spacing, dim, angle)
+    if body.shape == "sheet":
+        return sheet(body.center, body.size, body.layers, body.spacing)
+    return from_file(body.file, dim)
+
+
+def body_pinned(body: Body, x: np.ndarray) -> np.ndarray:
+    """Mask of the body's pinned particles."""
+    if body.pin == "rim":
+        if body.shape == "sheet":
+            return sheet_rim(x, body.center, body.size, body.spacing)
+        return cap_rim(x, body.center, body.spacing)
+    if body.pin == "region":
+        lo, hi = np.asarray(body.pin_lo), np.asarray(body.pin_hi)
+        return np.all((x >= lo) & (x <= hi), axis=1)
+    return np.zeros(len(x), bool)
+
+
+def wall_layers(scene: Scene) -> int:
+    """Wall-particle layers: as given, or enough to cover the kernel support."""
+    if scene.walls.layers > 0:
+        return scene.walls.layers
+    return int(math.ceil(scene.support / scene.spacing - 1e-9))
+
+
+def wall_particle_positions(lo, hi, spacing: float, layers: int, dim: int) -> np.ndarray:
+    """Sites of ``layers`` lattice layers outside every face of the box [lo, hi].
+
+    Along each axis the sites are lo + (k + 1/2) spacing inside and
+    lo - (j + 1/2) spacing, hi + (j + 1/2) spacing outside, so each wall
+    continues the fluid lattice that fills the box from that wall. Edges and
+    corners are filled. Returns an (k, dim) array, m.
+    """
+    lo = np.asarray(lo, float)[:dim]
+    hi = np.asarray(hi, float)[:dim]
+    axes = []
+    for ax in range(dim):
+        count = int(np.floor((hi[ax] - lo[ax]) / spacing + 1e-9))
+        outer = (np.arange(layers) + 0.5) * spacing
+        inner = lo[ax] + (np.arange(count) + 0.5) * spacing
+        axes.append(np.concatenate([lo[ax] - outer[::-1], inner, hi[ax] + outer]))
+    grids = np.meshgrid(*axes, indexing="ij")
+    pts = np.stack([g.ravel() for g in grids], axis=1)
+    inside = np.all((pts > lo) & (pts < hi), axis=1)
+    return pts[~inside]
+
+
+@dataclass
+class Geometry:
+    """A scene's fluid and body positions before carving, each (k, dim) m."""
+
+    fluid: list[np.ndarray]  # one per [[fluid]] block
+    body: list[np.ndarray]  # one per [[body]]
 
 
 class MeshFileError(ValueError):

@@ -34,9 +34,9 @@ class Simulation:
     """A scene's particles, its plan of stages, and the clock."""
 
     def __init__(self, scene: Scene):
-        # the checked copy: plain numbers (numpy scalars and arrays given in code become
-        # floats and tuples), every value validated as a scene file's would be
-        scene = scenefile.validate(scenefile.to_dict(scene, resolve=False))
+        # the typed copy: plain numbers (numpy scalars and arrays given in code become
+        # floats and tuples), every value typed as a scene file's would be; the build checks
+        scene = scenefile.typed(scenefile.to_dict(scene, resolve=False))
         self.scene = scene
         self.particles, self.k, self.bodies = build(scene)
         self.emitters = [Emitter(tap, self.k.spacing) for tap in scene.tap]

@@ -23,7 +23,6 @@ Three models:
 
 from __future__ import annotations
 
-import numpy as np
 from numba import prange
 
 from .parallel import parallel_kernel
@@ -61,25 +60,3 @@ def clamp_to_box(x, v, phase, pinned, n, lo, hi, dim, slip):
                 v[i, 1] = 0.0
                 v[i, 2] = 0.0
     return hits
-
-
-def wall_particle_positions(lo, hi, spacing: float, layers: int, dim: int) -> np.ndarray:
-    """Sites of ``layers`` lattice layers outside every face of the box [lo, hi].
-
-    Along each axis the sites are lo + (k + 1/2) spacing inside and
-    lo - (j + 1/2) spacing, hi + (j + 1/2) spacing outside, so each wall
-    continues the fluid lattice that fills the box from that wall. Edges and
-    corners are filled. Returns an (k, dim) array, m.
-    """
-    lo = np.asarray(lo, float)[:dim]
-    hi = np.asarray(hi, float)[:dim]
-    axes = []
-    for ax in range(dim):
-        count = int(np.floor((hi[ax] - lo[ax]) / spacing + 1e-9))
-        outer = (np.arange(layers) + 0.5) * spacing
-        inner = lo[ax] + (np.arange(count) + 0.5) * spacing
-        axes.append(np.concatenate([lo[ax] - outer[::-1], inner, hi[ax] + outer]))
-    grids = np.meshgrid(*axes, indexing="ij")
-    pts = np.stack([g.ravel() for g in grids], axis=1)
-    inside = np.all((pts > lo) & (pts < hi), axis=1)
-    return pts[~inside]
