@@ -55,7 +55,14 @@ def cases(tmp: Path) -> list[tuple[str, str, tuple[str, ...]]]:
 
 
 def digests(state: dict) -> dict[str, str]:
-    """SHA-256 (first 16 hex digits) of each array of a state, but its scene text."""
+    """SHA-256 (first 16 hex digits) of each array of a state, but its scene text.
+
+    The neighbour lists' two numbers are hashed as the end of the counters, where
+    states before the step context kept them.
+    """
+    state = dict(state)
+    if "lists" in state:
+        state["counters"] = np.concatenate([state["counters"], state.pop("lists")])
     out = {}
     for name in sorted(state):
         if name == "scene":  # text of the schema, not of the physics

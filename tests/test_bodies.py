@@ -161,7 +161,7 @@ def box_in_water(ldens, steps=60):
 def test_ldens_off_is_exactly_the_conventional_model():
     a = box_in_water("off")
     b = box_in_water("off")
-    b.stages = [s for s in b.stages if s.steps != (4, 5)]  # no threshold update at all
+    b.plan.stages = [s for s in b.stages if s.steps != (4, 5)]  # no threshold update at all
     for sim in (a, b):
         sim.run(steps=300)
     for name in ("x", "v", "rho", "p", "rho0"):
@@ -183,7 +183,7 @@ def test_free_bodies_conserve_momentum_through_springs_and_collisions():
     contacts = 0
     for _ in range(100):
         sim.run(steps=10)
-        contacts = max(contacts, sim.collision_loops)
+        contacts = max(contacts, sim.ctx.scratch.collision_loops)
         assert np.all(np.abs(sim.momentum() - p0) < 1e-12 * scale)
     assert contacts > 1, "the bodies never collided: the test would not test collisions"
 
@@ -230,11 +230,11 @@ def test_tap_emits_the_count_its_rate_and_window_imply(dim):
     sc = body_scene(dim, [], taps=[tap], dt=1e-3)
     sc.material.clamp_negative = True  # a lone jet is not pulled together
     sim = Simulation(sc)
-    per_layer = len(sim.emitters[0].sites)
+    per_layer = len(sim.ctx.emitters[0].sites)
     assert per_layer == (3 if dim == 2 else 9)
     sim.run(t_end=1.0)
     layers = 1 + int(np.floor((0.6 - 0.1) * 1.0 / 0.1 + 1e-9))  # one at the start, then |v|/l
-    assert sim.emitters[0].emitted == layers * per_layer == sim.particles.count(0)
+    assert sim.ctx.emitters[0].emitted == layers * per_layer == sim.particles.count(0)
     assert np.allclose(sim.particles["m"], sim.k.fluid_mass)
 
 

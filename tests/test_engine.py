@@ -89,7 +89,7 @@ def test_adaptive_dt_follows_sound_speed_limit():
     sc = scenes.dam_break(dim=2, spacing=0.04, width=0.4, tank=1.2)  # dt = 0: adaptive
     sim = Simulation(sc)
     sim.step()
-    expected = sc.solver.cfl * 0.04 / (sim.k.sound_speed + sim.v_max)
+    expected = sc.solver.cfl * 0.04 / (sim.k.sound_speed + sim.ctx.clock.v_max)
     assert sim.dt == pytest.approx(expected, rel=1e-12)
 
 

@@ -18,7 +18,7 @@ def pairs_within_h(sim):
     """(i, j) rows of active particles i and every j within h, from the solver's lists."""
     P = sim.particles
     x = P.arrays["x"][: P.n]
-    start, index = sim.nb_start, sim.nb_index
+    start, index = sim.ctx.lists.start, sim.ctx.lists.index
     rows = np.repeat(np.arange(P.n), np.diff(start[: P.n + 1]))
     cols = index[: start[P.n]]
     keep = np.sum((x[rows] - x[cols]) ** 2, axis=1) <= sim.k.h**2
@@ -43,17 +43,17 @@ def test_lists_with_a_skin_hold_every_pair_within_h_and_are_reused():
         sim.compute_forces()  # builds (or keeps) the lists for the current positions
         assert pairs_within_h(sim) == true_pairs(sim)
         sim.step()
-    assert 1 < sim.builds < steps // 2  # the lists were kept for several steps at a time
+    assert 1 < sim.ctx.lists.builds < steps // 2  # the lists were kept for several steps at a time
 
 
 def test_added_particles_force_a_new_build():
     sim = Simulation(dam(skin=SKIN))
     sim.run(steps=5)
-    builds = sim.builds
+    builds = sim.ctx.lists.builds
     sim.particles.add(np.array([[0.6, 0.1], [0.62, 0.1]]), mass=sim.k.fluid_mass,
                       rest_density=1000.0, phase=PHASE_FLUID)
     sim.compute_forces()
-    assert sim.builds == builds + 1
+    assert sim.ctx.lists.builds == builds + 1
     assert pairs_within_h(sim) == true_pairs(sim)
 
 
@@ -88,7 +88,7 @@ def test_a_restored_state_continues_bitwise_and_needs_its_own_lists():
     # rebuilding the lists from the restored positions instead gives other round-off
     fresh = Simulation(dam(skin=SKIN))
     fresh.set_state(saved)
-    fresh.list_from_state = False
+    fresh.ctx.lists.from_state = False
     fresh.run(steps=40)
     assert not np.array_equal(fresh.particles.state()["x"], reference["x"])
 
@@ -97,9 +97,25 @@ def test_a_checkpoint_without_lists_still_restores():
     sim = Simulation(dam(skin=SKIN))
     sim.run(steps=10)
     saved = sim.get_state()
-    older = {k: v for k, v in saved.items() if k != "particles/x_list"}
+    older = {k: v for k, v in saved.items() if k not in ("particles/x_list", "lists")}
     older["counters"] = saved["counters"][:3]  # what checkpoints held before solver.skin
     resumed = Simulation(dam(skin=SKIN))
     resumed.set_state(older)
     resumed.compute_forces()
     assert pairs_within_h(resumed) == true_pairs(resumed)
+
+
+def test_a_checkpoint_with_the_lists_in_its_counters_continues_bitwise():
+    """Checkpoints before the step context kept the lists' two numbers at the end of the
+    counters; they resume bitwise as their own runs did."""
+    sim = Simulation(dam(skin=SKIN))
+    sim.run(steps=23)
+    saved = sim.get_state()
+    sim.run(steps=20)
+    older = {k: v for k, v in saved.items() if k != "lists"}
+    older["counters"] = np.concatenate([saved["counters"], saved["lists"]])
+    resumed = Simulation(dam(skin=SKIN))
+    resumed.set_state(older)
+    assert resumed.ctx.lists.from_state and resumed.ctx.lists.builds == saved["lists"][0]
+    resumed.run(steps=20)
+    assert np.array_equal(resumed.particles.state()["x"], sim.particles.state()["x"])

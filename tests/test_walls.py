@@ -37,8 +37,8 @@ def hydrostatic_state(sim, H, eos_density=False):
 def walls_from_fluid(sim):
     A, k = sim.particles.arrays, sim.k
     fluid.wall_pressure(A["x"], A["rho"], A["p"], A["rho0"], A["phase"], sim.particles.n,
-                        sim.nb_start, sim.nb_index, k.kc, k.gravity, k.eos, k.stiffness,
-                        k.gamma, k.clamp, A["rho"], A["p"])
+                        sim.ctx.lists.start, sim.ctx.lists.index, k.kc, k.gravity, k.eos,
+                        k.stiffness, k.gamma, k.clamp, A["rho"], A["p"])
 
 
 @pytest.mark.parametrize("dim", [2, 3])
@@ -80,9 +80,9 @@ def test_extrapolated_floor_holds_the_bottom_layer_up_and_mirroring_does_not(dim
             walls_from_fluid(sim)
         A, k = P.arrays, sim.k
         fluid.pressure_viscosity_acceleration(
-            A["x"], A["v"], A["m"], A["rho"], A["p"], A["p_bb"], A["phase"], P.n, sim.nb_start,
-            sim.nb_index, k.kc, k.pressure_form, 0.0, True, mode == "extrapolated",
-            sim.body_pressure, A["a"])
+            A["x"], A["v"], A["m"], A["rho"], A["p"], A["p_bb"], A["phase"], P.n,
+            sim.ctx.lists.start, sim.ctx.lists.index, k.kc, k.pressure_form, 0.0, True,
+            mode == "extrapolated", sim.ctx.body_pressure, A["a"])
         x = P.x[f]
         mid = np.all((x[:, :-1] > 0.15) & (x[:, :-1] < 0.25), axis=1)
         bottom = mid & (x[:, -1] < 0.05)  # the layer next to the floor (the next is at h)

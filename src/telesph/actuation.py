@@ -6,10 +6,15 @@ Positive forces contract (pull each end toward the other), negative expand.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .scene import Actuation
+if TYPE_CHECKING:
+    from .scene import Actuation
+
+SCHEDULES = ("linear", "pulses")  # actuation.schedule: see force_at
+UNITS = ("force", "strain")  # actuation.unit: N on every spring, or a strain (k r0 times it)
 
 
 def force_at(act: Actuation, t: float) -> float:

@@ -22,10 +22,17 @@ from numba import njit, prange
 
 from .parallel import parallel_kernel
 
-LDENS_CODES = {"body_fluid": 0, "off": 1, "literal": 2, "rest_volume": 3}
-# variant -> (lower the threshold toward fluid, toward bodies, scale the rest volume by 1/L)
+# body.ldens: variant -> (lower the threshold toward fluid, toward bodies, scale the rest
+# volume by 1/L), the switches lens_density takes per phase
 LDENS_EFFECT = {"body_fluid": (1, 0, 0), "off": (0, 0, 0), "literal": (1, 1, 0),
                 "rest_volume": (1, 1, 1)}
+DAMPER_RATES = ("upwind", "exact")  # body.damper: spring_forces' exact_rate 0 / 1
+SPRING_RADIUS_OF = ("body", "fluid")  # body.h_spr_of: see spring_radius_of
+
+
+def spring_radius_of(scene, body) -> float:
+    """The connection radius h_spr (m): a ratio of the body's or the fluid's spacing."""
+    return body.h_spr * (body.spacing if body.h_spr_of == "body" else scene.spacing)
 
 
 @dataclass

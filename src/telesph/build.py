@@ -11,9 +11,9 @@ from .bodies import BodySet
 from .fluid import DENSITY_MODES, EOS_MODES, PRESSURE_FORMS, density, lattice_mass
 from .grid import BucketGrid
 from .kernels import kernel_constants, lattice_sum
-from .particles import PHASE_FLUID, PHASE_WALL, Particles
+from .particles import PHASE_FLUID, PHASE_WALL, PRECISIONS, Particles
 from .scene import Body, Scene, SceneError
-from .scenefile import check, spring_radius_of
+from .scenefile import check
 
 
 @dataclass
@@ -122,7 +122,7 @@ def add_bodies(scene: Scene, k: Constants, particles: Particles,
         s = particles.add(x, mass=mass, rest_density=rho0, phase=phase, v=body.velocity,
                           pinned=shapes.body_pinned(body, x))
         first = int(particles.arrays["pid"][s.start])
-        local = bodies.spring_pairs(x, spring_radius_of(scene, body))
+        local = bodies.spring_pairs(x, bodies.spring_radius_of(scene, body))
         r0 = np.linalg.norm(x[local[:, 1]] - x[local[:, 0]], axis=1)
         group = np.full(len(local), -1, dtype=np.int64)
         for g, act in enumerate(scene.actuation):
@@ -151,7 +151,7 @@ def add_bodies(scene: Scene, k: Constants, particles: Particles,
         f, b, v = bodies.LDENS_EFFECT[body.ldens]
         per_phase["lower_f"][phase], per_phase["lower_b"][phase] = f, b
         per_phase["lower_v"][phase] = v
-        per_phase["exact_rate"][phase] = body.damper == "exact"
+        per_phase["exact_rate"][phase] = body.damper == bodies.DAMPER_RATES[1]
         per_phase["body_pressure"][phase] = body.body_pressure
         per_phase["collide"][phase] = body.collisions
     npid = particles._next_pid
@@ -185,7 +185,7 @@ def build(scene: Scene) -> tuple[Particles, Constants, BodySet | None]:
     particles: fluid blocks, bodies, then wall particles."""
     geometry = check(scene)
     k = constants(scene)
-    dtype = np.float32 if scene.solver.precision == "float32" else np.float64
+    dtype = PRECISIONS[scene.solver.precision]
     particles = Particles(scene.dim, dtype=dtype)
     rho0 = scene.material.rest_density
     for b, pts in zip(scene.fluid, geometry.fluid, strict=True):

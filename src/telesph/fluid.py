@@ -29,9 +29,14 @@ from numba import njit, prange
 from .kernels import grad_over_r_and_laplacian, w_density
 from .parallel import parallel_kernel
 
-DENSITY_MODES = {"mass": 0, "volume": 1}
-EOS_MODES = {"linear": 0, "tait": 1}
-PRESSURE_FORMS = {"paper": 0, "consistent": 1}
+# solver.density, material.eos, solver.pressure_force: the names the kernels branch on
+DENSITY_MASS, DENSITY_VOLUME = 0, 1
+EOS_LINEAR, EOS_TAIT = 0, 1
+FORCE_PAPER, FORCE_CONSISTENT = 0, 1
+DENSITY_MODES = {"mass": DENSITY_MASS, "volume": DENSITY_VOLUME}
+EOS_MODES = {"linear": EOS_LINEAR, "tait": EOS_TAIT}
+PRESSURE_FORMS = {"paper": FORCE_PAPER, "consistent": FORCE_CONSISTENT}
+MASS_RULES = ("lattice", "spacing")  # material.mass: lattice_mass, or rho0 l^d
 
 
 @parallel_kernel
@@ -45,20 +50,20 @@ def density(x, m, vol, phase, n, nb_start, nb_index, kc, mode, rho):
     for i in prange(n):
         if phase[i] < 0:
             continue
-        s = (m[i] if mode == 0 else vol[i]) * w0
+        s = (m[i] if mode == DENSITY_MASS else vol[i]) * w0
         for k in range(nb_start[i], nb_start[i + 1]):
             j = nb_index[k]
             rx = x[i, 0] - x[j, 0]
             ry = x[i, 1] - x[j, 1]
             rz = x[i, 2] - x[j, 2]
             w = w_density(math.sqrt(rx * rx + ry * ry + rz * rz), kc)
-            s += (m[j] if mode == 0 else vol[j]) * w
-        rho[i] = s if mode == 0 else m[i] / vol[i] * s
+            s += (m[j] if mode == DENSITY_MASS else vol[j]) * w
+        rho[i] = s if mode == DENSITY_MASS else m[i] / vol[i] * s
 
 
 @njit(inline="always", cache=True)
 def _eos(rho, rho0, eos, stiffness, gamma, clamp):
-    if eos == 0:
+    if eos == EOS_LINEAR:
         p = stiffness * (rho - rho0)
     else:
         p = rho0 * stiffness / gamma * ((rho / rho0) ** gamma - 1.0)
@@ -94,7 +99,7 @@ def _eos_density(p, rho0, eos, stiffness, gamma):
     Floored at rho0 / 2 (a tension the EOS cannot reach otherwise), which keeps
     p / rho^2 finite in the pressure force.
     """
-    if eos == 0:
+    if eos == EOS_LINEAR:
         rho = rho0 + p / stiffness
     else:
         base = 1.0 + gamma * p / (rho0 * stiffness)
@@ -190,7 +195,7 @@ def pressure_viscosity_acceleration(x, v, m, rho, p, p_bb, phase, n, nb_start, n
             # grad_i W(|x_i - x_j|) = W'(r) (x_i - x_j) / r = g (x_i - x_j)
             g, lap = grad_over_r_and_laplacian(r, kc)
             if push:
-                if form == 0:
+                if form == FORCE_PAPER:
                     c = -m[j] * (pi + pj) / (2.0 * rhoj * rhoi)
                 else:
                     c = -m[j] * (pi / (rhoi * rhoi) + pj / (rhoj * rhoj))

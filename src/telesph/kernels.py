@@ -27,6 +27,7 @@ import math
 import numba
 import numpy as np
 
+# kc[0]: the family; the kernels below branch on these names (numba freezes them)
 MULLER = 0
 CUBIC_SPLINE = 1
 WENDLAND = 2
@@ -67,10 +68,10 @@ def w_density(r, kc):
     h = kc[1]
     if r >= h:
         return 0.0
-    if kc[0] == 0.0:
+    if kc[0] == MULLER:
         d = h * h - r * r
         return kc[2] * d * d * d
-    if kc[0] == 2.0:
+    if kc[0] == WENDLAND:
         q = r / h
         t = 1.0 - q
         return kc[2] * t * t * t * t * (1.0 + 4.0 * q)
@@ -88,10 +89,10 @@ def dw_pressure(r, kc):
     h = kc[1]
     if r >= h:
         return 0.0
-    if kc[0] == 0.0:
+    if kc[0] == MULLER:
         d = h - r
         return kc[3] * d * d
-    if kc[0] == 2.0:
+    if kc[0] == WENDLAND:
         q = r / h
         t = 1.0 - q
         return kc[3] * q * t * t * t
@@ -107,9 +108,9 @@ def lap_viscosity(r, kc):
     h = kc[1]
     if r >= h:
         return 0.0
-    if kc[0] == 0.0:
+    if kc[0] == MULLER:
         return kc[4] * (h - r)
-    if kc[0] == 2.0:
+    if kc[0] == WENDLAND:
         t = 1.0 - r / h
         return kc[4] * t * t * t
     q = 2.0 * r / h
@@ -128,7 +129,7 @@ def grad_over_r_and_laplacian(r, kc):
     kc[4] = -2 kc[3] / s; equal to :func:`lap_viscosity` to round-off); bit
     for bit the pair for the other families.
     """
-    if kc[0] == 1.0:
+    if kc[0] == CUBIC_SPLINE:
         g = dw_pressure(r, kc) / r
         return g, -2.0 * g
     return dw_pressure(r, kc) / r, lap_viscosity(r, kc)

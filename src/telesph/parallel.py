@@ -44,6 +44,11 @@ def set_threads(n: int | None) -> int:
     return int(n)
 
 
+def thread_count() -> int:
+    """numba's thread count in this process (what threaded kernels use)."""
+    return int(numba.get_num_threads())
+
+
 def get_threads() -> int:
     """Thread count parallel kernels run with (1 in serial mode)."""
     return 1 if _state["serial"] else int(numba.get_num_threads())

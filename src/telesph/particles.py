@@ -14,6 +14,8 @@ from numba import prange
 
 from .parallel import parallel_kernel
 
+PRECISIONS = {"float64": np.float64, "float32": np.float32}  # solver.precision
+
 PHASE_FLUID = 0
 PHASE_WALL = -1
 # body k (k = 1, 2, ...) has phase k
@@ -191,6 +193,10 @@ class Particles:
     def mask(self, phase: int) -> np.ndarray:
         """Boolean mask (n,) of the live particles of one phase."""
         return self.arrays["phase"][: self.n] == phase
+
+    def moving(self) -> np.ndarray:
+        """Mask (n,) of the live particles that are integrated (not wall, not pinned)."""
+        return (self.arrays["phase"][: self.n] != PHASE_WALL) & ~self.arrays["pinned"][: self.n]
 
     def count(self, phase: int) -> int:
         """Number of live particles of one phase."""

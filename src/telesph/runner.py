@@ -31,13 +31,13 @@ from pathlib import Path
 import numpy as np
 
 from . import provenance, scenefile
+from .clock import Divergence
 from .output import atomic_write, write_frame, write_pvd
 from .particles import PHASE_FLUID, PHASE_WALL
 from .runlock import RunLock
 from .scene import Scene, SceneError
 from .scenefile import first_difference
 from .simulation import Simulation
-from .stages import Divergence
 
 log = logging.getLogger("telesph")
 
@@ -71,11 +71,12 @@ def diagnostics_row(sim: Simulation) -> list[float]:
     mom = np.zeros(3)
     mom[: P.dim] = sim.momentum()
     ldens = P["ldens"][P["phase"] > 0]
+    scratch = sim.ctx.scratch
     lmin, lmax = (float(ldens.min()), float(ldens.max())) if ldens.size else (1.0, 1.0)
     return [sim.step_count, sim.t, sim.dt, sim.kinetic_energy(), sim.potential_energy(),
             sim.spring_energy(), float(speed.max()) if speed.size else 0.0,
             float(err.max()) if err.size else 0.0, float(err.mean()) if err.size else 0.0,
-            *mom.tolist(), lmin, lmax, sim.collision_loops, sim.collision_contacts]
+            *mom.tolist(), lmin, lmax, scratch.collision_loops, scratch.collision_contacts]
 
 
 STOP_EXIT = {signal.SIGINT: 130, signal.SIGTERM: 143}  # 128 + the signal's number

@@ -10,11 +10,15 @@ scenes built in code) and ``docs/scenes.md`` is generated from them.
 from __future__ import annotations
 
 import math
-from dataclasses import MISSING, dataclass, field, fields
+from dataclasses import MISSING, dataclass, field
 
-from .fluid import DENSITY_MODES, EOS_MODES, PRESSURE_FORMS
+from .actuation import SCHEDULES, UNITS
+from .bodies import DAMPER_RATES, LDENS_EFFECT, SPRING_RADIUS_OF
+from .fluid import DENSITY_MODES, EOS_MODES, MASS_RULES, PRESSURE_FORMS
 from .kernels import FAMILIES
-from .walls import WALL_MODELS, WALL_PRESSURES
+from .particles import PRECISIONS
+from .shapes import BODY_SHAPES, PIN_MODES
+from .walls import WALL_MODELS, WALL_PRESSURES, WALL_VOLUMES
 
 
 class SceneError(ValueError):
@@ -70,7 +74,7 @@ class Walls:
     layers: int = key(0, doc="wall-particle layers; 0: enough to cover the kernel support",
                       lo=0, hi=8)
     volume: str = key("lattice", doc="wall-particle volume: lattice (the fluid lattice site's) "
-                      "or akinci (1 / sum of W over wall particles)", choices=("lattice", "akinci"))
+                      "or akinci (1 / sum of W over wall particles)", choices=WALL_VOLUMES)
     viscosity: bool = key(True, doc="wall particles enter the viscosity sum at rest (no-slip)")
     pressure: str = key("mirror", doc="wall-particle pressure in the pressure force: mirror (the "
                         "pressure and density of the particle it acts on, Akinci et al. 2012) or "
@@ -98,7 +102,7 @@ class Material:
     gamma: float = key(7.0, doc="Tait exponent", lo=1.0)
     clamp_negative: bool = key(True, doc="clamp negative pressure to 0")
     mass: str = key("lattice", doc="particle mass: lattice (the initial lattice sums to rho0) "
-                    "or spacing (rho0 l^d)", choices=("lattice", "spacing"))
+                    "or spacing (rho0 l^d)", choices=MASS_RULES)
 
 
 @dataclass
@@ -132,8 +136,7 @@ class Solver:
     t_end: float = key(1.0, "s", "end time", lo=0.0, lo_open=True)
     max_speed: float = key(0.0, "m/s", "a faster particle stops the run as diverged; 0: the "
                            "sound speed", lo=0.0)
-    precision: str = key("float64", doc="floating-point precision", choices=("float64",
-                                                                              "float32"))
+    precision: str = key("float64", doc="floating-point precision", choices=tuple(PRECISIONS))
     threads: int = key(0, doc="numba threads; 0: all cores", lo=0)
     serial: bool = key(False, doc="run the serial variant of every kernel")
     sort_every: int = key(5, doc="reorder particles in memory by cell at every N-th build of "
@@ -147,10 +150,6 @@ class Solver:
     max_memory: float = key(0.0, "GiB", "refuse a scene whose estimated memory is above this; "
                             "0: 80 % of this machine's memory (raise it to allow more)",
                             lo=0.0)
-
-
-BODY_SHAPES = ("box", "sphere", "shell", "cap", "sheet", "points")
-LDENS_VARIANTS = ("body_fluid", "off", "literal", "rest_volume")
 
 
 @dataclass
@@ -183,17 +182,17 @@ class Body:
     h_spr: float = key(2.1, doc="connection radius over l_b (or over l: `h_spr_of`)", lo=1.0,
                        lo_open=True, hi=10.0)
     h_spr_of: str = key("body", doc="what h_spr is a ratio of: body (l_b) or fluid (l) spacing",
-                        choices=("body", "fluid"))
+                        choices=SPRING_RADIUS_OF)
     damper: str = key("upwind", doc="length change: upwind (the paper's predicted length) or "
-                      "exact ((v_q - v_i) . r_hat)", choices=("upwind", "exact"))
+                      "exact ((v_q - v_i) . r_hat)", choices=DAMPER_RATES)
     ldens: str = key("body_fluid", doc="where the stretch-lowered threshold acts: body_fluid "
                      "(body-fluid pairs), literal (all pairs), rest_volume (rest volume / L in "
                      "every density sum; needs solver.density = volume), off (conventional "
-                     "mass-spring model)", choices=LDENS_VARIANTS)
+                     "mass-spring model)", choices=tuple(LDENS_EFFECT))
     body_pressure: bool = key(False, doc="SPH pressure between body particles")
     collisions: bool = key(True, doc="body particles not joined by a spring collide")
     pin: str = key("none", doc="pinned particles: none, rim (sheet, cap), region (pin_lo, "
-                   "pin_hi)", choices=("none", "rim", "region"))
+                   "pin_hi)", choices=PIN_MODES)
     pin_lo: tuple[float, ...] | None = key(None, "m", "pin = region: lower corner", vector=True)
     pin_hi: tuple[float, ...] | None = key(None, "m", "pin = region: upper corner", vector=True)
     velocity: tuple[float, ...] | None = key(None, "m/s", "initial velocity", vector=True)
@@ -216,7 +215,7 @@ class Actuation:
                                     "that range (e.g. one layer of a shell)")
     schedule: str = key("linear", doc="linear: piecewise-linear through (times, forces), "
                         "constant beyond; pulses: `force` for `duration` every `period` "
-                        "from `start` to `end`", choices=("linear", "pulses"))
+                        "from `start` to `end`", choices=SCHEDULES)
     times: tuple[float, ...] = key(factory=tuple, unit="s", doc="linear: knot times "
                                    "(increasing)")
     forces: tuple[float, ...] = key(factory=tuple, unit="N", doc="linear: force at each knot "
@@ -224,7 +223,7 @@ class Actuation:
     unit: str = key("force", doc="force: `forces` / `force` in N on every spring; strain: "
                     "dimensionless, each spring carries k r0 times it, so a free body "
                     "contracts uniformly by that fraction (0.2: to 0.8 of its size)",
-                    choices=("force", "strain"))
+                    choices=UNITS)
     force: float = key(0.0, "N", "pulses: force of a pulse")
     start: float = key(0.0, "s", "pulses: first pulse", lo=0.0)
     period: float = key(1.0, "s", "pulses: time between pulse starts", lo=0.0, lo_open=True)
@@ -322,7 +321,3 @@ class Scene:
                              "c > 0 (m/s)")
         return c
 
-
-def scene_fields(cls) -> list:
-    """The dataclass fields of a scene section, in declaration order."""
-    return list(fields(cls))

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import shapes, sizes
+from . import bodies, shapes, sizes
 from .scene import Domain, Scene, SceneError
 
 BUILTIN_PACKAGE = "telesph.scenes_data"
@@ -137,13 +137,6 @@ def apply_set(raw: dict, item: str, source: str | None = None) -> None:
 
 def _hints(cls) -> dict:
     return typing.get_type_hints(cls)
-
-
-def _is_vector(tp) -> bool:
-    args = typing.get_args(tp)
-    if type(None) in args:
-        tp = next(a for a in args if a is not type(None))
-    return typing.get_origin(tp) is tuple
 
 
 def _number(path, value, md, integer=False):
@@ -550,16 +543,11 @@ def _spring_limits(scene: Scene, body) -> tuple[float, float]:
     within the connection radius (bodies.spring_dt_limits takes the real springs)."""
     lb, d = body.spacing, scene.dim
     mass = body.specific_gravity * scene.material.rest_density * lb**d
-    radius = spring_radius_of(scene, body) / lb
+    radius = bodies.spring_radius_of(scene, body) / lb
     springs = max(sizes.power_or_inf(2.0 * math.floor(radius) + 1.0, d) - 1.0, 1.0)
     dt_k = 0.5 * math.sqrt(mass / (springs * body.k)) if body.k > 0 else math.inf
     dt_d = 0.5 * mass / (springs * body.d) if body.d > 0 else math.inf
     return dt_k, dt_d
-
-
-def spring_radius_of(scene: Scene, body) -> float:
-    """The connection radius h_spr (m): a ratio of the body's or the fluid's spacing."""
-    return body.h_spr * (body.spacing if body.h_spr_of == "body" else scene.spacing)
 
 
 def _check_plausible(scene: Scene) -> None:

@@ -16,10 +16,22 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .sizes import axis_counts
-
 if TYPE_CHECKING:
     from .scene import Body, Scene
+
+BODY_SHAPES = ("box", "sphere", "shell", "cap", "sheet", "points")  # body_positions
+PIN_MODES = ("none", "rim", "region")  # body_pinned
+
+
+def floor_or_inf(x: float) -> float:
+    """floor(x) as a float, inf for an infinite or NaN x (no OverflowError)."""
+    return float(math.floor(x)) if math.isfinite(x) else math.inf
+
+
+def axis_counts(lo, hi, spacing: float) -> list[float]:
+    """Lattice sites per axis of the box [lo, hi] (as :func:`lattice_points` makes)."""
+    return [max(floor_or_inf((b - a) / spacing + 1e-9), 0.0)
+            for a, b in zip(lo, hi, strict=True)]
 
 
 def lattice_points(lo, hi, spacing: float) -> np.ndarray:

@@ -16,6 +16,8 @@ from dataclasses import MISSING, dataclass, field
 
 from .grid import MAX_CELLS, cells_over
 from .scene import Body, Scene, SceneError
+from .shapes import axis_counts
+from .shapes import floor_or_inf as _floor
 
 MAX_PARTICLES = 2**31 - 1  # neighbour lists hold int32 particle indices
 SHARE_OF_MACHINE = 0.8  # default limit: this share of the machine's memory
@@ -51,22 +53,12 @@ class SceneSize:
         return max(costs, key=costs.get)
 
 
-def _floor(x: float) -> float:
-    """floor(x) as a float, inf for an infinite or NaN x (no OverflowError)."""
-    return float(math.floor(x)) if math.isfinite(x) else math.inf
-
-
 def power_or_inf(base: float, exponent: int) -> float:
     """base ** exponent, inf where it overflows (float ** int raises OverflowError)."""
     try:
         return float(base) ** exponent
     except OverflowError:
         return math.inf
-
-
-def axis_counts(lo, hi, spacing: float) -> list[float]:
-    """Lattice sites per axis of the box [lo, hi] (as :func:`build.lattice_points` makes)."""
-    return [max(_floor((b - a) / spacing + 1e-9), 0.0) for a, b in zip(lo, hi, strict=True)]
 
 
 def _prod(values) -> float:

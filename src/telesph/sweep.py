@@ -47,8 +47,6 @@ from .output import atomic_write
 from .scene import MISSING, SceneError
 from .sweep_metrics import METRICS, Metric, RunData
 
-FINISHED = ("completed", "diverged")
-
 
 @dataclass(frozen=True)
 class Variant:
@@ -226,10 +224,26 @@ def _action(vdir: Path, scene, steps: int | None, t_end: float, metric_names: li
     return "fresh", None
 
 
+@dataclass
+class Task:
+    """One variant's run, as a worker process receives it."""
+
+    scene: str  # the scene file or built-in name
+    sets: list[str]  # its --set overrides (the sweep's, then the variant's)
+    out: str  # its run directory
+    name: str  # the variant's name (its folder)
+    values: dict  # grid key -> value of this variant
+    rep: int  # repeat index
+    action: str  # fresh, resume, measure (the run is done) or skip (measured too)
+    steps: int | None  # run length, as given to the sweep
+    t_end: float | None
+    saved_threads: int | None  # a run to resume: the thread count it ran with
+
+
 def plan(scene: str, variants: list[Variant], out: Path, sets: Sequence[str] = (),
          steps: int | None = None, t_end: float | None = None,
-         metric_names: Sequence[str] = ()) -> list[dict]:
-    """Validate every variant and decide its action; one task dict per variant.
+         metric_names: Sequence[str] = ()) -> list[Task]:
+    """Validate every variant and decide its action; one :class:`Task` per variant.
 
     Raises SceneError (naming the variant) before anything runs when a variant's
     scene is invalid or its directory holds a run of a different scene.
@@ -244,20 +258,20 @@ def plan(scene: str, variants: list[Variant], out: Path, sets: Sequence[str] = (
         end = sc.solver.t_end if t_end is None else float(t_end)
         vdir = Path(out) / var.name
         action, saved_threads = _action(vdir, sc, steps, end, list(metric_names))
-        tasks.append({"scene": scene, "sets": base, "out": str(vdir), "name": var.name,
-                      "values": dict(var.values), "rep": var.rep, "action": action,
-                      "steps": steps, "t_end": t_end, "saved_threads": saved_threads})
+        tasks.append(Task(scene=scene, sets=base, out=str(vdir), name=var.name,
+                          values=dict(var.values), rep=var.rep, action=action, steps=steps,
+                          t_end=t_end, saved_threads=saved_threads))
     return tasks
 
 
-def pin_threads(tasks: list[dict], threads: int) -> None:
+def pin_threads(tasks: list[Task], threads: int) -> None:
     """Add ``solver.threads`` to every task's overrides (a resumed run keeps its own count)
     unless the user set it."""
     for t in tasks:
-        if any(s.split("=", 1)[0].strip() == "solver.threads" for s in t["sets"]):
+        if any(s.split("=", 1)[0].strip() == "solver.threads" for s in t.sets):
             continue
-        n = t["saved_threads"] if t["action"] == "resume" else threads
-        t["sets"] = [*t["sets"], f"solver.threads={n}"]
+        n = t.saved_threads if t.action == "resume" else threads
+        t.sets = [*t.sets, f"solver.threads={n}"]
 
 
 # -- running one variant (in a worker process) ----------------------------
@@ -286,8 +300,8 @@ def _warm_up(scene) -> float:
     only some steps need, e.g. collisions, may still compile inside a run). Returns s."""
     import time
 
+    from .clock import Divergence
     from .simulation import Simulation
-    from .stages import Divergence
 
     sv = scene.solver
     key = (scene.dim, sv.precision, sv.kernel, sv.density, sv.pressure_force, sv.serial,
@@ -305,25 +319,25 @@ def _warm_up(scene) -> float:
     return time.perf_counter() - t0
 
 
-def run_variant(task: dict, metrics: Mapping[str, Metric]) -> dict:
+def run_variant(task: Task, metrics: Mapping[str, Metric]) -> dict:
     """Run (or resume, or only measure) one variant; returns its table row. Never raises:
     an error becomes ``status = "failed"`` with the message (traceback in error.txt)."""
     from .runner import Run
 
-    out = Path(task["out"])
-    row = {"variant": task["name"], "rep": task["rep"], **task["values"]}
+    out = Path(task.out)
+    row = {"variant": task.name, "rep": task.rep, **task.values}
     status, error, values = "failed", None, {}
     try:
-        if task["action"] in ("fresh", "resume"):
+        if task.action in ("fresh", "resume"):
             out.mkdir(parents=True, exist_ok=True)
             for name in ("metrics.json", "series.csv", "error.txt"):
                 (out / name).unlink(missing_ok=True)
-            sc = scenefile.load(task["scene"], task["sets"])
-            sweep_info = {"variant": task["name"], "grid": task["values"], "rep": task["rep"],
+            sc = scenefile.load(task.scene, task.sets)
+            sweep_info = {"variant": task.name, "grid": task.values, "rep": task.rep,
                           "warm_up_s": _warm_up(sc)}
-            result = Run(sc, out, source=task["scene"], overrides=tuple(task["sets"]),
-                         steps=task["steps"], t_end=task["t_end"],
-                         resume=task["action"] == "resume", overwrite=True, quiet=True,
+            result = Run(sc, out, source=task.scene, overrides=tuple(task.sets),
+                         steps=task.steps, t_end=task.t_end,
+                         resume=task.action == "resume", overwrite=True, quiet=True,
                          extra_info={"sweep": sweep_info}).execute()
             status, error = result.status, result.error
         else:
@@ -346,9 +360,9 @@ def run_variant(task: dict, metrics: Mapping[str, Metric]) -> dict:
     return {**row, "status": status, "error": error, **values}
 
 
-def _read_row(task: dict) -> dict:
-    m = json.loads((Path(task["out"]) / "metrics.json").read_text())
-    return {"variant": task["name"], "rep": task["rep"], **task["values"],
+def _read_row(task: Task) -> dict:
+    m = json.loads((Path(task.out) / "metrics.json").read_text())
+    return {"variant": task.name, "rep": task.rep, **task.values,
             "status": m["status"], "error": m["error"], **m["metrics"]}
 
 
@@ -362,7 +376,7 @@ def usable_cores() -> int:
         return os.cpu_count() or 1
 
 
-def _run_local(tasks: list[dict], metrics, workers: int, on_row: Callable[[dict], None]
+def _run_local(tasks: list[Task], metrics, workers: int, on_row: Callable[[dict], None]
                ) -> bool:
     """Run tasks in a spawn process pool; returns True when interrupted by Ctrl-C."""
     import multiprocessing
@@ -388,16 +402,16 @@ def _run_local(tasks: list[dict], metrics, workers: int, on_row: Callable[[dict]
     return interrupted
 
 
-def _result_or_failure(fut, task: dict) -> dict:
+def _result_or_failure(fut, task: Task) -> dict:
     """The future's row, or a failed row when its worker died (BrokenProcessPool included)."""
     try:
         return fut.result()
     except Exception as err:  # noqa: BLE001 - a worker died: record it
-        return {"variant": task["name"], "rep": task["rep"], **task["values"],
+        return {"variant": task.name, "rep": task.rep, **task.values,
                 "status": "failed", "error": f"worker process failed: {err!r}"}
 
 
-def _run_dask(tasks: list[dict], metrics, address: str, on_row: Callable[[dict], None]
+def _run_dask(tasks: list[Task], metrics, address: str, on_row: Callable[[dict], None]
               ) -> None:
     try:
         from distributed import Client, as_completed
@@ -405,7 +419,7 @@ def _run_dask(tasks: list[dict], metrics, address: str, on_row: Callable[[dict],
         raise SceneError("--dask", address, "needs dask.distributed: pip install "
                          "'telesph[dask]'") from None
     with Client(address) as client:
-        futures = [client.submit(run_variant, t, metrics, pure=False, key=f"telesph-{t['name']}"
+        futures = [client.submit(run_variant, t, metrics, pure=False, key=f"telesph-{t.name}"
                                  f"-{os.getpid()}-{i}") for i, t in enumerate(tasks)]
         by_key = {f.key: t for f, t in zip(futures, tasks, strict=True)}
         for fut in as_completed(futures):
@@ -511,14 +525,14 @@ def run_sweep(scene: str, grid: Mapping[str, Sequence], out: Path | str, *,
         raise SceneError("--threads", threads, "an integer >= 1")
     cores = usable_cores()
     tasks = plan(scene, variants, out, sets, steps, t_end, list(fns))
-    todo = [t for t in tasks if t["action"] != "skip"]
+    todo = [t for t in tasks if t.action != "skip"]
     if workers is None:
         workers = max(1, min(len(todo), cores)) if dask is None else len(todo)
     if threads is None:
         threads = 1 if dask else max(1, cores // max(1, min(workers, len(todo) or 1)))
     pin_threads(todo, threads)
     out.mkdir(parents=True, exist_ok=True)
-    rows = {t["name"]: _read_row(t) for t in tasks if t["action"] == "skip"}
+    rows = {t.name: _read_row(t) for t in tasks if t.action == "skip"}
     keys = list(grid)
     bar = _progress(len(tasks), len(rows), progress)
 
@@ -556,7 +570,7 @@ def _progress(total: int, done: int, enabled: bool):
 
 def _write_outputs(out, scene, sets, grid, zipped, repeat, fns, steps, t_end, dask, workers,
                    threads, tasks, rows, keys) -> list[dict]:
-    ordered = [rows[t["name"]] for t in tasks if t["name"] in rows]
+    ordered = [rows[t.name] for t in tasks if t.name in rows]
     write_table(out / "sweep.csv", ordered, keys)
     meta = {"scene": scene, "sets": list(sets), "grid": {k: [_value_text(v) for v in vs]
                                                           for k, vs in grid.items()},

@@ -29,6 +29,7 @@ from .parallel import parallel_kernel
 
 WALL_MODELS = ("clamp", "free_slip", "particles", "none")
 WALL_PRESSURES = ("mirror", "extrapolated")
+WALL_VOLUMES = ("lattice", "akinci")  # walls.volume: see build.add_wall_particles
 
 
 @parallel_kernel
