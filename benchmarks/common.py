@@ -1,21 +1,22 @@
-"""Helpers shared by the studies: provenance (commit, machine, versions) and atomic output.
+"""Helpers shared by the studies: their provenance block, source fingerprint and figure footer.
 
 Every results JSON is built as ``{**metadata(...), "results": ...}`` so it
-records where and how its numbers were measured.
+records where and how its numbers were measured; the provenance in it is
+:func:`telesph.provenance.record`'s, and the files are written with
+:func:`telesph.provenance.write_json` / :func:`telesph.provenance.atomic_path`
+(re-exported here). The busy-machine check :func:`system_busy_cpu_s` is
+:mod:`refcodes.workers`', shared with the reference-code runs.
 """
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
-import json
 import os
-import tempfile
-from collections.abc import Iterator
 from pathlib import Path
 
+from refcodes.workers import system_busy_cpu_s  # noqa: F401  (re-exported for the studies)
 from telesph import provenance
-from telesph.provenance import machine_info, utc_now, versions
+from telesph.provenance import atomic_path, write_json  # noqa: F401  (re-exported)
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 
@@ -42,25 +43,6 @@ def source_fingerprint(root: Path = REPO_ROOT, folder: str = "src") -> str | Non
     return digest.hexdigest()
 
 
-def system_busy_cpu_s() -> float | None:
-    """CPU seconds all processes of the machine have been busy since boot (/proc/stat).
-
-    Sums user, nice, system, irq, softirq and steal over every CPU; idle and
-    iowait are left out. The difference over an interval, less the CPU time of
-    one's own processes, is what the rest of the machine used meanwhile. None
-    where /proc/stat is missing.
-    """
-    try:
-        with open("/proc/stat", encoding="ascii") as f:
-            fields = f.readline().split()
-        ticks = [int(x) for x in fields[1:9]]
-        hz = os.sysconf("SC_CLK_TCK")
-    except (OSError, ValueError, IndexError, AttributeError):
-        return None
-    user, nice, system, _idle, _iowait, irq, softirq, steal = ticks
-    return (user + nice + system + irq + softirq + steal) / hz
-
-
 def load_average() -> list[float] | None:
     """The 1, 5 and 15 minute load averages (runnable processes), None where unknown."""
     try:
@@ -80,54 +62,20 @@ def metadata(study: str, threads: int | list[int], parameters: dict, quick: bool
     says whether the sources differ now (None when not given).
     """
     source = source_fingerprint()
+    record = provenance.record(REPO_ROOT)
     return {
         "study": study,
-        "created_utc": utc_now(),
+        "created_utc": record["created_utc"],
         "quick": bool(quick),
-        "commit": git_commit(),
+        "commit": record["commit"],
         "source_sha256": source,
         "source_changed": None if source_at_start is None else source != source_at_start,
-        "machine": machine_info(),
+        "machine": record["machine"],
         "threads": threads,
         "load_average": load_average(),
-        "versions": versions(),
+        "versions": record["versions"],
         "parameters": parameters,
     }
-
-
-@contextlib.contextmanager
-def atomic_path(path: Path) -> Iterator[Path]:
-    """Yield a temporary path next to ``path``; on success move it onto ``path``.
-
-    The temporary file sits in the same folder, so ``os.replace`` is atomic: a
-    reader sees the old file or the complete new one, never a partial one. On
-    an exception the temporary file is removed and ``path`` is left as it was.
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the usual mode
-        yield Path(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-
-
-def write_json(path: Path, data: dict) -> Path:
-    """Write ``data`` as indented JSON to ``path`` atomically (temp file + os.replace)."""
-    with atomic_path(path) as tmp:
-        with open(tmp, "w", encoding="utf-8") as f:
-            json.dump(data, f, indent=2)
-            f.write("\n")
-            f.flush()
-            os.fsync(f.fileno())
-    return Path(path)
 
 
 def footer(fig, data: dict) -> None:

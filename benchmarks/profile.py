@@ -14,24 +14,20 @@ optimisation goes where the time is. ``--quick``: 4,000 particles and the
 
 from __future__ import annotations
 
-import json
-import subprocess
-import sys
 from pathlib import Path
 
-from .common import REPO_ROOT, metadata, source_fingerprint, write_json
+from refcodes.workers import run_worker
+
+from .common import metadata, source_fingerprint, write_json
 from .throughput import geometry, probe_scene
 
 STEPS = 50
+WORKER = "benchmarks._profile_worker"
 
 
 def _worker(cfg: dict) -> dict:
-    proc = subprocess.run([sys.executable, "-m", "benchmarks._profile_worker",
-                           json.dumps(cfg)], cwd=REPO_ROOT, capture_output=True, text=True,
-                          timeout=1800)
-    if proc.returncode != 0:
-        raise RuntimeError(f"profile worker failed on {cfg}:\n{proc.stderr[-3000:]}")
-    return json.loads(proc.stdout.strip().splitlines()[-1])
+    """One profile in a fresh process (refcodes.workers.run_worker; WorkerError on failure)."""
+    return run_worker(cfg, module=WORKER, timeout_s=1800.0)
 
 
 def run(out: Path, quick: bool) -> dict:

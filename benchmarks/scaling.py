@@ -3,7 +3,8 @@
 The 3D dam break of :mod:`benchmarks.throughput` (clamp walls, fixed dt of
 0.9 x the CFL estimate at rest, no output) at about 10,000 to 1,000,000
 fluid particles (the spacing is fixed, the column grows). Every point is a
-fresh worker process (``benchmarks._throughput_worker``), points in turns,
+fresh worker process (``benchmarks._throughput_worker``, run by
+:func:`refcodes.workers.run_worker`), points in turns,
 median of the repeats.
 
 - ``scaling``: seconds per step at 1 thread and at every core, and the
@@ -27,8 +28,10 @@ from pathlib import Path
 
 import numpy as np
 
+from refcodes.workers import run_worker
+
 from .common import footer, metadata, source_fingerprint, write_json
-from .throughput import DT_SAFETY, geometry, probe_scene, run_worker
+from .throughput import DT_SAFETY, WORKERS, geometry, probe_scene
 
 TARGETS_FULL = (10_000, 30_000, 100_000, 300_000, 1_000_000)
 TARGETS_QUICK = (2_000, 8_000)
@@ -64,11 +67,11 @@ def _measure(points: list, repeats: int) -> list[dict]:
     for precision in sorted({p["precision"] for p in points}):
         first = min((p for p in points if p["precision"] == precision),
                     key=lambda p: p["target"])
-        run_worker({**first, "steps": 1})
+        run_worker({**first, "steps": 1}, module=WORKERS["telesph"])
     runs = {i: [] for i in range(len(points))}
     for rep in range(repeats):
         for i, cfg in enumerate(points):
-            r = run_worker(cfg)
+            r = run_worker(cfg, module=WORKERS["telesph"])
             print(f"  repeat {rep + 1}/{repeats}  N = {r['fluid_particles']:>8}  "
                   f"{cfg['precision']}  {cfg['threads']} thread(s): "
                   f"{r['s_per_step'] * 1e3:9.2f} ms/step, peak RSS "

@@ -46,7 +46,7 @@ def measure(geo: dict, dt: float, state: dict, steps: int, chunk: int) -> list[d
         sim.set_state(dict(state))
         sim.run(steps=2)  # the first build, kernels loaded
         sims[skin] = sim
-    builds0 = {skin: sim.builds for skin, sim in sims.items()}
+    builds0 = {skin: sim.ctx.lists.builds for skin, sim in sims.items()}
     seconds = {skin: [] for skin in SKINS}
     for _ in range(max(steps // chunk, 1)):
         for skin, sim in sims.items():
@@ -59,12 +59,12 @@ def measure(geo: dict, dt: float, state: dict, steps: int, chunk: int) -> list[d
         P = sim.particles
         fluid = P.count(PHASE_FLUID)
         s = float(np.median(seconds[skin]))
-        built = sim.builds - builds0[skin]
+        built = sim.ctx.lists.builds - builds0[skin]
         timed = chunk * len(seconds[skin])
         rows.append({"skin": skin, "median_s_per_step": s, "speed_up": base / s,
                      "steps_per_build": timed / built if built else None, "builds": built,
                      "timed_steps": timed,
-                     "list_entries_per_fluid_particle": float(sim.nb_start[P.n]) / fluid,
+                     "list_entries_per_fluid_particle": float(sim.ctx.lists.start[P.n]) / fluid,
                      "v_max_m_per_s": float(np.linalg.norm(P.v, axis=1).max())})
     return rows
 

@@ -13,10 +13,10 @@ at 1 thread and at all cores:
   boundary particles, their surface ``SPLASH_WALL_GAP`` spacings from the
   fluid (0.1 l further out than telesph's first wall layer: there the
   Akinci layer gives the wall-side fluid its rest density; at 1 l the start
-  is 6 % overdense and shocks) (:mod:`benchmarks._splash_worker`);
+  is 6 % overdense and shocks) (:mod:`refcodes.splash`);
 - PySPH's WCSPH scheme on its own ``dam_break_3d`` example, at the spacing
   that gives about the same fluid count, support 2 dx
-  (:mod:`benchmarks._pysph_worker`).
+  (:mod:`refcodes.pysph_dam_break_3d`).
 
 The reference codes come from the ``reference`` extra (``pip install
 pysplishsplash pysph``); one that is not installed is recorded as "not
@@ -27,8 +27,10 @@ The summary gives telesph / reference for every telesph configuration and the
 issue's two targets (boundary particles >= ``TARGET_SPLASH`` x SPlisHSPlasH,
 faster than PySPH; judged at the matched support) with pass or fail.
 
-Every measurement runs in a fresh worker process, so runs are independent
-and each code's set-up is measured apart from its stepping: telesph's
+Every measurement runs in a fresh worker process
+(:func:`refcodes.workers.run_worker`; telesph's is
+:mod:`benchmarks._throughput_worker`), so runs are independent and each
+code's set-up is measured apart from its stepping: telesph's
 ``first_step_s`` is the numba JIT (cache load; one extra telesph worker runs
 with ``NUMBA_CACHE_DIR`` set to an empty folder: the cold compile), PySPH's
 ``setup_s`` includes its Cython build (loaded from ``~/.pysph``; in full mode
@@ -51,26 +53,25 @@ throughput in fluid particle-steps per second = fluid particles x steps / s.
 
 from __future__ import annotations
 
-import importlib.util
-import json
 import os
-import resource
 import shutil
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-from .common import (
-    REPO_ROOT,
-    atomic_path,
-    metadata,
-    source_fingerprint,
-    system_busy_cpu_s,
-    write_json,
+from refcodes.workers import (
+    GLDISPATCH,
+    PYSPH_3D_WORKER,
+    SPLASH_WORKER,
+    WorkerError,
+    reference_status,
+    run_worker,
+    splash_env,
 )
+
+from .common import atomic_path, footer, metadata, source_fingerprint, write_json
 
 NAME = "throughput"
 SPACING = 0.01  # fluid lattice spacing l, m
@@ -82,13 +83,11 @@ MATCHED_SUPPORT = 2.0  # SPlisHSPlasH's support (4 particle radii), fixed in tha
 PYSPH_HDX = 1.0  # PySPH h / dx: its kernels' support is 2 h = 2 dx, as MATCHED_SUPPORT
 TARGET_SPLASH = 2.0  # issue 7: telesph (boundary particles) / SPlisHSPlasH at least this
 TARGET_PYSPH = 1.0  # issue 7: faster than PySPH
-WORKER_TIMEOUT_S = 900.0
 BUSY_CORES = 0.1  # a run during which other processes took more cores than this is busy
 BUSY_RETRIES = 4  # redo a busy run at most this often
 BUSY_PAUSE_S = 10.0  # wait before redoing a busy run, s
 SPLASH_WALL_GAP = 1.1  # pySPlisHSPlasH: Akinci boundary particles to the fluid, spacings
 REF_WARMUP_STEPS = 1  # reference codes: steps before the timing starts (telesph: its first)
-GLDISPATCH = "libGLdispatch.so.0"  # pySPlisHSPlasH's import segfaults without it preloaded
 
 # Full mode: the measurement. Quick mode: a smoke test of the whole pipeline.
 MODES = {
@@ -100,11 +99,9 @@ MODES = {
            "busy_retries": 0},  # a smoke test: busy runs are flagged, not redone
 }
 
-WORKERS = {"telesph": "benchmarks._throughput_worker",
-           "pySPlisHSPlasH": "benchmarks._splash_worker",
-           "PySPH": "benchmarks._pysph_worker"}
-MODULES = {"pySPlisHSPlasH": "pysplishsplash", "PySPH": "pysph"}  # import names
-DISTRIBUTIONS = {"pySPlisHSPlasH": "pysplishsplash", "PySPH": "pysph"}  # pip names
+WORKERS = {"telesph": "benchmarks._throughput_worker",  # python -m MODULE, per code
+           "pySPlisHSPlasH": SPLASH_WORKER,
+           "PySPH": PYSPH_3D_WORKER}
 
 
 def column_cells(target: int) -> int:
@@ -132,111 +129,6 @@ def probe_scene(geo: dict, walls: str) -> dict:
             "dt_cfl_s": dt_cfl, "dt_s": DT_SAFETY * dt_cfl,
             "sound_speed_m_per_s": float(sim.k.sound_speed),
             "viscosity_m2_per_s": float(sim.k.nu)}
-
-
-def gldispatch_path() -> str | None:
-    """Path of the system's ``libGLdispatch.so.0`` (``ldconfig -p``, then usual folders)."""
-    try:
-        out = subprocess.run(["ldconfig", "-p"], capture_output=True, text=True,
-                             timeout=30).stdout
-        for line in out.splitlines():
-            if line.strip().startswith(GLDISPATCH) and "=>" in line:
-                path = line.split("=>", 1)[1].strip()
-                if os.path.exists(path):
-                    return path
-    except (OSError, subprocess.SubprocessError):
-        pass
-    for folder in ("/lib/x86_64-linux-gnu", "/usr/lib/x86_64-linux-gnu", "/usr/lib64",
-                   "/usr/lib"):
-        path = os.path.join(folder, GLDISPATCH)
-        if os.path.exists(path):
-            return path
-    return None
-
-
-def reference_status() -> dict:
-    """For each reference code: installed (found without importing it), version, notes."""
-    from importlib import metadata as md
-
-    out = {}
-    for code, module in MODULES.items():
-        try:
-            found = importlib.util.find_spec(module) is not None
-        except (ImportError, ValueError):
-            found = False
-        try:
-            version = md.version(DISTRIBUTIONS[code])
-        except md.PackageNotFoundError:
-            version = None
-        out[code] = {"installed": found, "module": module, "version": version}
-    out["pySPlisHSPlasH"]["ld_preload"] = gldispatch_path()
-    return out
-
-
-def _own_cpu_s() -> float:
-    """CPU seconds (user + system) of this process and its finished children."""
-    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(
-        resource.RUSAGE_CHILDREN)
-    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
-
-
-class WorkerError(RuntimeError):
-    """A worker process failed; ``stderr`` holds the end of its error output."""
-
-    def __init__(self, message: str, stderr: str = ""):
-        super().__init__(message)
-        self.stderr = stderr
-
-
-def _last_json_line(stdout: str) -> dict:
-    """The last stdout line that is a JSON object (libraries may log to stdout too)."""
-    for line in reversed(stdout.splitlines()):
-        line = line.strip()
-        if line.startswith("{"):
-            try:
-                return json.loads(line)
-            except json.JSONDecodeError:
-                continue
-    raise json.JSONDecodeError("no JSON object line in the worker's stdout", stdout[-200:], 0)
-
-
-def run_worker(cfg: dict, env_extra: dict | None = None,
-               module: str = WORKERS["telesph"]) -> dict:
-    """Run one worker process (``python -m module cfg``); returns its result plus ``process_s``.
-
-    Also ``other_cpu_s``: CPU seconds the rest of the machine used while the
-    worker ran (None where /proc/stat is missing), and ``other_cores``, that
-    divided by ``process_s``: how many cores other work took from the run.
-    Raises :class:`WorkerError` when the worker fails.
-    """
-    env = dict(os.environ)
-    env.update(env_extra or {})
-    cmd = [sys.executable, "-m", module, json.dumps(cfg)]
-    busy0, own0 = system_busy_cpu_s(), _own_cpu_s()
-    t0 = time.perf_counter()
-    try:
-        proc = subprocess.run(cmd, cwd=REPO_ROOT, env=env, capture_output=True, text=True,
-                              timeout=WORKER_TIMEOUT_S)
-    except subprocess.TimeoutExpired as exc:
-        raise WorkerError(f"{module} timed out after {WORKER_TIMEOUT_S:.0f} s on {cfg}",
-                          str(exc.stderr or "")[-4000:]) from exc
-    process_s = time.perf_counter() - t0
-    busy1, own1 = system_busy_cpu_s(), _own_cpu_s()
-    other = None if busy0 is None or busy1 is None else max(0.0, busy1 - busy0 - (own1 - own0))
-    if proc.returncode != 0:
-        raise WorkerError(f"{module} failed (exit {proc.returncode}) on {cfg}:\n"
-                          f"{proc.stderr[-4000:]}", proc.stderr[-4000:])
-    try:
-        result = _last_json_line(proc.stdout)
-    except json.JSONDecodeError as exc:
-        raise WorkerError(f"{module} printed no result on {cfg}: {exc}",
-                          proc.stderr[-4000:]) from exc
-    result["process_s"] = process_s
-    result["other_cpu_s"] = other
-    result["other_cores"] = None if other is None else other / process_s
-    if proc.stderr.strip():
-        result["stderr_tail"] = proc.stderr[-2000:]
-    return result
 
 
 def _max_or_none(values) -> float | None:
@@ -545,12 +437,8 @@ def plot(path: Path, data: dict) -> None:
                  f"{p['steps']} steps, fixed dt\nmedian of {reps} run{'s' if reps > 1 else ''}"
                  " in turns (bars: min-max)\nhatched: telesph at its default support 1.5 l, "
                  "the rest at 2 l; PySPH: 2 force evaluations per step", fontsize=9)
-    mach = data["machine"]
-    commit = data["commit"] or "none"
-    commit = commit[:12] + ("-dirty" if commit.endswith("-dirty") else "")
     fig.get_layout_engine().set(rect=(0.0, 0.04, 1.0, 0.96))  # room for the footer
-    fig.text(0.01, 0.01, f"{mach['cpu_model']}, {mach['cpu_usable']} cores; commit {commit}"
-             + ("; QUICK" if data["quick"] else ""), fontsize=7, color="0.4")
+    footer(fig, data)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=120)
     plt.close(fig)
@@ -663,7 +551,7 @@ def build_configs(geo: dict, probes: dict, mode: dict, thread_counts: list[int],
                     "wall_gap": SPLASH_WALL_GAP,
                     "sound_speed": probes["particles"]["sound_speed_m_per_s"],
                     "viscosity": probes["particles"]["viscosity_m2_per_s"]},
-            "env": {"OMP_NUM_THREADS": str(t), **({"LD_PRELOAD": preload} if preload else {})}})
+            "env": splash_env(t, preload)})
     for t in thread_counts:
         configs.append({
             "name": f"PySPH WCSPH dam_break_3d, support 2dx, {_thread_name(t)}",
@@ -736,7 +624,7 @@ def run(out: Path, quick: bool) -> dict:
         cold_dir = tempfile.mkdtemp(prefix="telesph-numba-cold-")
         try:
             cold = run_worker({**cold_c["cfg"], "steps": mode["cold_steps"]},
-                              {"NUMBA_CACHE_DIR": cold_dir})
+                              {"NUMBA_CACHE_DIR": cold_dir}, module=WORKERS["telesph"])
         finally:
             shutil.rmtree(cold_dir, ignore_errors=True)
         cold.update(role="cold", config=cold_c["name"], attempt=attempt)
@@ -763,7 +651,7 @@ def run(out: Path, quick: bool) -> dict:
             home = tempfile.mkdtemp(prefix="telesph-pysph-home-")
             try:
                 r = run_worker({**c["cfg"], "steps": mode["cold_steps"]},
-                               {**c["env"], "HOME": home}, WORKERS["PySPH"])
+                               {**c["env"], "HOME": home}, module=WORKERS["PySPH"])
             except WorkerError as exc:
                 reference_failed(c, exc)
                 break
@@ -783,7 +671,7 @@ def run(out: Path, quick: bool) -> dict:
         print(f"warm-up run ({c['name']}) ...", flush=True)
         cfg = {**c["cfg"], "steps": mode["warmup_steps"]}
         try:
-            r = run_worker(cfg, c["env"], WORKERS[c["code"]])
+            r = run_worker(cfg, c["env"], module=WORKERS[c["code"]])
         except WorkerError as exc:
             if c["code"] == "telesph":
                 raise
@@ -808,7 +696,7 @@ def run(out: Path, quick: bool) -> dict:
                 continue
             for attempt in range(retries + 1):
                 try:
-                    r = run_worker(c["cfg"], c["env"], WORKERS[c["code"]])
+                    r = run_worker(c["cfg"], c["env"], module=WORKERS[c["code"]])
                 except WorkerError as exc:
                     if c["code"] == "telesph":
                         raise

@@ -1,15 +1,18 @@
 """Speed-accuracy trade-off: error against wall time over the knobs users turn.
 
-Three problems, each measured by its validation case's own function (no new
-physics here):
+Three problems, each a run of its validation case's own scene and measured
+by the case's own reading of the run directory (no new physics here):
 
-- ``hydrostatic``: :func:`validation.hydrostatic.settle`, the 2D column
-  (1 m deep, 1 m wide), relative L2 error of the time-averaged pressure
-  against rho0 g (H - z) below the surface layer;
-- ``archimedes``: :func:`validation.archimedes.floating_draft`, the free 2D
-  box of specific gravity 0.5 (2 bh x bh, paper units), error
-  |draft / (0.5 bh) - 1| of the draft averaged over the case's window;
-- ``damped_spring``: :func:`validation.damped_spring.simulate` and
+- ``hydrostatic``: :func:`validation.hydrostatic.scene` and
+  :func:`~validation.hydrostatic.measure_run`, the 2D column (1 m deep, 1 m
+  wide), relative L2 error of the time-averaged pressure against
+  rho0 g (H - z) below the surface layer;
+- ``archimedes``: :func:`validation.archimedes.scene` (part b) and
+  :func:`~validation.archimedes.floating_draft`, the free 2D box of specific
+  gravity 0.5 (2 bh x bh, paper units), error |draft / (0.5 bh) - 1| of the
+  draft averaged over the case's window;
+- ``damped_spring``: :func:`validation.damped_spring.scene`,
+  :func:`~validation.damped_spring.measure_run` and
   :func:`~validation.damped_spring.energy_error`, one mass on a spring-damper
   (zeta = 0.1, 5 periods), error max |E - E_exact| / E0.
 
@@ -27,17 +30,25 @@ presets ``default`` (the scene schema's shipped defaults) and ``paper`` (the
 paper's choices, :data:`PAPER`), marked on the plot with ``validated``.
 Every point runs at one thread (``solver.threads = 1``).
 
-How the keys reach the scenes: the validation functions build their scenes
-inside and take only some of these keys as arguments, so while a point runs
-the study swaps the ``Simulation`` their module uses for a subclass that
-applies the point's keys to the scene (through ``--set``'s own parsing and
-validation) and times its steps. Wall time is the sum of
-``time.perf_counter`` around every ``Simulation.step`` of the point
-(stepping only: scene set-up and the cases' measurements between steps are
-left out), after a warm-up of each code path (problem, precision, EOS,
-kernel, pressure force, walls) in this process, so no point pays for numba's
-compilation or cache loading. A point that diverges (``telesph.Divergence``)
-or passes the wall-time cap is kept with its status and no error.
+How the keys reach the scenes: a point's keys are the ``sets`` override of
+the case's ``scene(quick, ...)`` (``--set``'s own parsing and validation,
+:func:`validation.runs.with_sets`); the scene runs through
+``telesph.runner.Run`` into ``OUT/runs/tradeoff/PROBLEM/POINT`` and the case
+measures that run directory. Wall time is the run's own record of its
+stepping: the sum of ``stage_seconds`` in its run.json (scene set-up, the
+frames and diagnostics it writes and the measurement are left out; run.json's
+``wall_s`` is the run loop with its outputs), after a warm-up of each code
+path (problem, precision, EOS, kernel, pressure force, walls: 20 steps of a
+run) in this process, so no point pays for numba's compilation or cache
+loading; steps, particles and the last dt come from the run directory too,
+the limit that set the last dt (``dt_limited_by``, not in the directory) from
+the run's simulation as it ended. A point that diverges (run.json status
+``diverged``) or passes the wall-time cap (an alarm that stops the run; its
+``wall_s`` is then the time until the stop) is kept with its status and no
+error. The errors are those of the cases' frame sampling (a frame every
+0.01 s in the column's last 0.25 s, every 0.02 s for the box): until the
+points ran through run directories they were sampled every 10 steps, so a
+point's samples moved with its dt (its cfl, its resolution).
 
 The Pareto front of a problem: the points that no other point beats in both
 error and wall time. Writes ``tradeoff.json`` and ``tradeoff.png`` (one panel
@@ -47,19 +58,14 @@ short runs, one value per knob besides the default: a smoke test.
 
 from __future__ import annotations
 
-import contextlib
-import math
 import time
-from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from telesph import Divergence, Simulation
+from refcodes.workers import run_worker
 from telesph.scene import Material, Solver, Walls
-from telesph.scenefile import apply_set, to_dict, validate
-from validation import archimedes, damped_spring, hydrostatic
 
-from .common import footer, metadata, source_fingerprint, system_busy_cpu_s, write_json
+from .common import footer, metadata, source_fingerprint, write_json
 
 KNOBS = ("resolution", "cfl", "support_ratio", "eos", "precision")
 KNOB_KEYS = {"cfl": "solver.cfl", "support_ratio": "solver.support_ratio",
@@ -95,128 +101,24 @@ VALIDATED_COLUMN = {"walls.model": "particles", "material.eos": "tait",
 VALIDATED_BOX = {"walls.model": "particles", "solver.kernel": "cubic_spline",
                  "solver.support_ratio": 2.0, "solver.density": "volume"}
 THREADS = 1
+POINTS_WORKER = "validation.tradeoff_points"  # runs a problem's points (by module name)
+WORKER_TIMEOUT_S = 6 * 3600.0
 COLOURS = {"resolution": "C0", "cfl": "C1", "support_ratio": "C2", "eos": "C3",
            "precision": "C4"}
 
 
-class _Stop(Exception):
-    """Raised from inside a step to end a run early (warm-up done, wall-time cap)."""
-
-
-@dataclass
-class _Recorder:
-    """The scene keys of the point being run and the Simulations it made."""
-
-    sets: dict
-    wall_cap_s: float = math.inf
-    step_cap: int | None = None
-    sims: list = field(default_factory=list)
-
-    @property
-    def seconds(self) -> float:
-        return sum(s.step_seconds for s in self.sims)
-
-    def check(self, sim) -> None:
-        if self.step_cap is not None and sim.step_count >= self.step_cap:
-            raise _Stop("warm-up done")
-        if self.seconds > self.wall_cap_s:
-            raise _Stop(f"passed the wall-time cap of {self.wall_cap_s:g} s")
-
-
-def apply_keys(scene, sets: dict) -> None:
-    """Set ``sets`` (``{"solver.cfl": 0.2, ...}``) on ``scene`` as ``--set`` would, in place."""
-    raw = to_dict(scene, resolve=False)
-    for key, value in sets.items():
-        if key.split(".")[0] not in _SECTIONS:
-            raise ValueError(f"{key}: only solver, material and walls keys are swept")
-        apply_set(raw, f"{key}={value}")
-    checked = validate(raw)
-    for name in _SECTIONS:
-        setattr(scene, name, getattr(checked, name))
-
-
-@contextlib.contextmanager
-def _instrumented(module, rec: _Recorder) -> Iterator[None]:
-    """While inside, ``module.Simulation`` applies ``rec.sets`` and times every step."""
-
-    class Timed(Simulation):
-        def __init__(self, scene):
-            apply_keys(scene, rec.sets)
-            super().__init__(scene)
-            self.step_seconds = 0.0
-            rec.sims.append(self)
-
-        def step(self) -> float:
-            t0 = time.perf_counter()
-            try:
-                return super().step()
-            finally:
-                self.step_seconds += time.perf_counter() - t0
-                rec.check(self)
-
-    original = module.Simulation
-    module.Simulation = Timed
-    try:
-        yield
-    finally:
-        module.Simulation = original
-
-
-# -- the three problems ------------------------------------------------------
-
-def _hydrostatic(sets: dict, resolution: float, quick: bool) -> dict:
-    r = hydrostatic.settle(2, sets["walls.model"], sets["material.eos"],
-                           sets["solver.pressure_force"], sets["solver.kernel"],
-                           sets["solver.support_ratio"], resolution, 0.75 if quick else 3.0)
-    return {"error": r["l2_error"],
-            "detail": {k: r[k] for k in ("H", "l2_error_interior", "slope_over_rho0_g",
-                                         "ke_over_mgH", "mean_density_error")}}
-
-
-def _archimedes(sets: dict, resolution: float, quick: bool) -> dict:
-    r = archimedes.floating_draft(sets["solver.density"], quick, bh=resolution)
-    return {"error": abs(r["ratio"] - 1.0),
-            "detail": {"draft_ratio": r["ratio"], "tilt_deg": r["tilt_deg"]}}
-
-
-SPRING_ZETA, SPRING_PERIODS = 0.1, 5
-
-
-def spring_steps_per_period(sets: dict) -> dict:
-    """Steps per period of the spring at the solver's CFL estimate for ``sets``."""
-    probe = damped_spring.simulate(1, SPRING_ZETA, 0, 200)  # period and damper only
-    scene = damped_spring.chain_scene(1, probe["d"], probe["period"] / 200, "upwind")
-    apply_keys(scene, {k: v for k, v in sets.items() if k != "walls.model"})
-    # the estimate at the oscillator's peak speed and acceleration, so dt never passes it
-    omega = 2 * math.pi / probe["period"]
-    amp = damped_spring.AMP * damped_spring.LB
-    limits = Simulation(scene).dt_limits(omega * amp, omega**2 * amp)
-    steps = max(1, math.ceil(probe["period"] / limits["dt"]))  # dt <= the estimate
-    return {"steps_per_period": steps, "dt_s": probe["period"] / steps,
-            "cfl_estimate_s": limits["dt"],
-            "limited_by": min((v, n) for n, v in limits.items() if n != "dt")[1]}
-
-
-def _spring(sets: dict, resolution: float | None, quick: bool) -> dict:
-    plan = spring_steps_per_period(sets)
-    r = damped_spring.simulate(1, SPRING_ZETA, SPRING_PERIODS, plan["steps_per_period"])
-    return {"error": damped_spring.energy_error(r), "detail": plan}
-
-
 @dataclass
 class Problem:
-    """One problem: how to run it, what its knobs sweep (full, quick)."""
+    """One problem: what it measures and what its knobs sweep (full, quick); its points run
+    in :mod:`validation.tradeoff_points`, by name."""
 
     name: str
-    module: object
-    measure: Callable[[dict, float | None, bool], dict]
     error_metric: str
     short: str  # the error's name on the plot
     resolution_meaning: str | None
     resolution: tuple  # (full default, full others, quick default, quick others)
     values: dict  # knob -> (full values, quick values), the default excluded
     has_walls: bool
-    warm_resolution: float | None  # the coarsest: the warm-up runs it for a few steps
     not_applicable: dict = field(default_factory=dict)
     # the validation case's own setup, the centre of the knob sweeps (None: the default)
     validated: dict | None = None
@@ -231,7 +133,7 @@ class Problem:
 
 
 PROBLEMS = (
-    Problem("hydrostatic", hydrostatic, _hydrostatic,
+    Problem("hydrostatic",
             "relative L2 pressure error below the surface layer (validation.hydrostatic)",
             "L2 pressure error",
             "fluid spacing l (m); 2D column 1 m deep, t_end 3 s (quick 0.75 s)",
@@ -239,8 +141,8 @@ PROBLEMS = (
             {"cfl": ((0.1, 0.2, 0.8, 1.0), (0.8,)),
              "support_ratio": ((1.25, 1.5, 2.5, 3.0), (1.5,)),
              "eos": (("linear",), ("linear",)), "precision": (("float32",), ("float32",))},
-            has_walls=True, warm_resolution=0.2, validated=VALIDATED_COLUMN),
-    Problem("archimedes", archimedes, _archimedes,
+            has_walls=True, validated=VALIDATED_COLUMN),
+    Problem("archimedes",
             "|draft / (0.5 box height) - 1| (validation.archimedes part b)",
             "|draft / (bh / 2) - 1|",
             "box height bh in fluid spacings (tank 8 bh x 3 bh deep); 45 s, window 22 s "
@@ -249,13 +151,13 @@ PROBLEMS = (
             {"cfl": ((0.1, 0.2, 0.8, 1.0), (0.8,)),
              "support_ratio": ((1.25, 1.5, 2.5, 3.0), (1.5,)),
              "eos": (("tait",), ("tait",)), "precision": (("float32",), ("float32",))},
-            has_walls=True, warm_resolution=2.0, validated=VALIDATED_BOX),
-    Problem("damped_spring", damped_spring, _spring,
+            has_walls=True, validated=VALIDATED_BOX),
+    Problem("damped_spring",
             "max |E - E_exact| / E0 over 5 periods, zeta 0.1 (validation.damped_spring)",
             "max |E - E_exact| / E0",
             None, (None, (), None, ()),
             {"cfl": ((0.1, 0.2, 0.8, 1.0), (0.8,)), "precision": (("float32",), ("float32",))},
-            has_walls=False, warm_resolution=None,
+            has_walls=False,
             not_applicable={"resolution": "one mass on one spring: no spatial resolution "
                                           "(its time resolution is the cfl knob)",
                             "support_ratio": "no fluid: the kernel support acts on nothing",
@@ -275,62 +177,24 @@ def _keys(problem: Problem, base: dict, knob: str | None = None, value=None) -> 
     return {**sets, "solver.threads": THREADS}
 
 
-def _signature(problem: Problem, sets: dict) -> tuple:
-    """What selects compiled code: a new signature needs a warm-up."""
-    return (problem.name, sets["solver.precision"], sets["material.eos"],
-            sets["solver.kernel"], sets["solver.pressure_force"], sets.get("walls.model"),
-            sets["solver.density"])
-
-
-def _run(problem: Problem, sets: dict, resolution, quick: bool, wall_cap_s: float,
-         step_cap: int | None = None) -> tuple[dict, _Recorder, str]:
-    rec = _Recorder(sets, wall_cap_s, step_cap)
-    status = "ok"
-    result: dict = {"error": None, "detail": {}}
-    with _instrumented(problem.module, rec):
-        try:
-            result = problem.measure(sets, resolution, quick)
-        except Divergence as err:
-            status = f"diverged: {err}"
-        except _Stop as err:
-            status = f"stopped: {err}"
-    if status == "ok" and not (result["error"] is not None and math.isfinite(result["error"])):
-        status = "non-finite error"
-        result["error"] = None
-    return result, rec, status
-
-
-def measure_point(problem: Problem, quick: bool, warmed: set, label: dict, sets: dict,
-                  resolution, wall_cap_s: float) -> dict:
-    """Warm up the point's code path if new, then run and time it; one point dict."""
-    sig = _signature(problem, sets)
-    if sig not in warmed:
-        _run(problem, sets, problem.warm_resolution, True, math.inf, step_cap=20)
-        warmed.add(sig)
-    busy0, cpu0, t0 = system_busy_cpu_s(), time.process_time(), time.perf_counter()
-    result, rec, status = _run(problem, sets, resolution, quick, wall_cap_s)
-    elapsed = time.perf_counter() - t0
-    busy1, cpu1 = system_busy_cpu_s(), time.process_time()
-    other = (None if busy0 is None or busy1 is None or elapsed <= 0
-             else max(0.0, (busy1 - busy0 - (cpu1 - cpu0)) / elapsed))
-    main = max(rec.sims, key=lambda s: s.step_count) if rec.sims else None
-    limits = main.dt_limits(main.v_max, main.a_max) if main else {}
-    point = {"problem": problem.name, **label, "resolution": resolution,
-             "set": {k: v for k, v in sets.items()}, "error_metric": problem.error_metric,
-             "error": result["error"], "status": status, "wall_s": rec.seconds,
-             "wall_total_s": elapsed, "other_cores_busy": other,
-             "steps": sum(s.step_count for s in rec.sims),
-             "particles": int(main.particles.n) if main else 0,
-             "fluid_particles": int(main.fluid().sum()) if main else 0,
-             "dt_last_s": main.dt if main else None,
-             "dt_limited_by": (min((v, n) for n, v in limits.items() if n != "dt")[1]
-                               if limits else None),
-             "detail": result["detail"]}
-    err = "-" if point["error"] is None else f"{point['error']:.4g}"
-    print(f"  {problem.name:13s} {point['id']:28s} error {err:>10s}  {point['wall_s']:8.3f} s "
-          f"stepping, {point['steps']:6d} steps, {point['particles']:5d} particles"
-          + ("" if status == "ok" else f"  [{status[:80]}]"), flush=True)
-    return point
+def _run_points(problem: Problem, quick: bool, wall_cap_s: float, out: Path) -> dict:
+    """Every point of ``problem``, run by its validation case in one worker process
+    (:mod:`validation.tradeoff_points`: warm-ups, runs into ``out/PROBLEM/POINT``,
+    measurement from the run directories); prints one line per point. Returns the
+    worker's result: ``points`` and the ``setup`` of its problems."""
+    cfg = {"problem": problem.name, "quick": quick, "out": str(out), "wall_cap_s": wall_cap_s,
+           "error_metric": problem.error_metric,
+           "points": [{"label": label, "sets": sets, "resolution": resolution}
+                      for label, sets, resolution in _points(problem, quick)]}
+    result = run_worker(cfg, module=POINTS_WORKER, timeout_s=WORKER_TIMEOUT_S)
+    for point in result["points"]:
+        err = "-" if point["error"] is None else f"{point['error']:.4g}"
+        status = point["status"]
+        print(f"  {problem.name:13s} {point['id']:28s} error {err:>10s}  "
+              f"{point['wall_s']:8.3f} s stepping, {point['steps']:6d} steps, "
+              f"{point['particles']:5d} particles"
+              + ("" if status == "ok" else f"  [{status[:80]}]"), flush=True)
+    return result
 
 
 def pareto_front(points: list[dict]) -> list[int]:
@@ -384,18 +248,17 @@ def _knob_table(problem: Problem, quick: bool) -> dict:
 
 
 def run(out: Path, quick: bool) -> dict:
-    """Sweep every knob of every problem; write ``tradeoff.json`` and ``tradeoff.png``."""
+    """Sweep every knob of every problem; write ``tradeoff.json`` and ``tradeoff.png`` (and
+    a run directory per point under ``out/runs/tradeoff/PROBLEM``)."""
     src = source_fingerprint()
     wall_cap_s = 20.0 if quick else 240.0
-    warmed: set = set()
-    points, problems = [], {}
+    root = Path(out) / "runs" / "tradeoff"
+    points, problems, setup = [], {}, {}
     t_start = time.perf_counter()
     for problem in PROBLEMS:
-        first = len(points)
-        for label, sets, resolution in _points(problem, quick):
-            points.append(measure_point(problem, quick, warmed, label, sets, resolution,
-                                        wall_cap_s))
-        own = points[first:]
+        result = _run_points(problem, quick, wall_cap_s, root)
+        own, setup = result["points"], result["setup"]
+        points += own
         front = pareto_front(own)
         problems[problem.name] = {
             "error_metric": problem.error_metric,
@@ -411,9 +274,10 @@ def run(out: Path, quick: bool) -> dict:
               flush=True)
     params = {"knobs": list(KNOBS), "knob_keys": KNOB_KEYS, "default": DEFAULT, "paper": PAPER,
               "paper_sources": PAPER_SOURCES, "threads": THREADS, "wall_cap_s": wall_cap_s,
-              "spring": {"zeta": SPRING_ZETA, "periods": SPRING_PERIODS},
-              "wall_time": "sum of time.perf_counter around every Simulation.step of the "
-                           "point, after a warm-up of its code path in this process",
+              "spring": setup["spring"],
+              "wall_time": "the run's stepping as its run.json records it (the sum of its "
+                           "stage_seconds), after a warm-up of its code path in this process; "
+                           "the run directories are under runs/tradeoff",
               "study_wall_s": time.perf_counter() - t_start}
     data = {**metadata("tradeoff", THREADS, params, quick, src),
             "results": {"problems": problems, "points": points}}

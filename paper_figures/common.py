@@ -17,6 +17,7 @@ import numpy as np
 matplotlib.use("Agg")
 
 from telesph import provenance, scenefile  # noqa: E402
+from telesph.provenance import atomic_write, write_json  # noqa: E402
 from telesph.rundir import Frame, diagnostics, frames, run_info  # noqa: E402, F401
 from telesph.runner import Run, RunResult  # noqa: E402
 
@@ -40,14 +41,23 @@ def run_scene(scene: str, out: Path, sets: list[str] | tuple[str, ...] = (),
 
 
 def write_csv(path: Path, columns: dict[str, np.ndarray], header: str = "") -> None:
-    """Columns of equal length as CSV, with ``# `` comment lines of provenance first."""
+    """Columns of equal length as CSV, with ``# `` comment lines of provenance first.
+
+    The provenance line holds the commit and UTC time of :func:`telesph.provenance.record`;
+    the file is written atomically.
+    """
     names = list(columns)
     data = np.column_stack([np.asarray(columns[n], float) for n in names])
-    prov = {"commit": provenance.git_commit(), "created_utc": provenance.utc_now()}
+    record = provenance.record()
+    prov = {key: record[key] for key in ("commit", "created_utc")}
     lines = [f"# {line}" for line in header.splitlines()] + [f"# {json.dumps(prov)}"]
-    with open(path, "w") as f:
-        f.write("\n".join(lines) + "\n" + ",".join(names) + "\n")
-        np.savetxt(f, data, delimiter=",", fmt="%.9g")
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "w") as f:
+            f.write("\n".join(lines) + "\n" + ",".join(names) + "\n")
+            np.savetxt(f, data, delimiter=",", fmt="%.9g")
+
+    atomic_write(Path(path), write)
 
 
 def read_csv(path: Path) -> dict[str, np.ndarray]:
@@ -79,7 +89,5 @@ def save_small_png(fig, path: Path, dpi: int = 100) -> None:
 
 
 def write_provenance(path: Path, extra: dict) -> None:
-    """A JSON file with the commit, machine, versions and the figure's own numbers."""
-    data = {"commit": provenance.git_commit(), "machine": provenance.machine_info(),
-            "versions": provenance.versions(), "created_utc": provenance.utc_now(), **extra}
-    Path(path).write_text(json.dumps(data, indent=2, default=float) + "\n")
+    """A JSON file with the commit, machine, versions, UTC time and the figure's own numbers."""
+    write_json(Path(path), {**provenance.record(), **extra})

@@ -85,6 +85,42 @@ def _check_without_references(data, tmp_path):
     assert (tmp_path / "no_references.png").stat().st_size > 0
 
 
+def test_reference_code_harness(tmp_path):
+    """refcodes.workers: the subprocess runner, its errors, the environment of the workers."""
+    import importlib.util
+
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))
+    from benchmarks import throughput
+    from refcodes import workers
+
+    for module in throughput.WORKERS.values():  # every worker the study runs exists
+        assert importlib.util.find_spec(module) is not None, module
+    assert importlib.util.find_spec(workers.PYSPH_2D_WORKER) is not None
+    assert workers.last_json_line('log\n{"a": 1}\n{ not json\n') == {"a": 1}
+    with pytest.raises(json.JSONDecodeError):
+        workers.last_json_line("only a log\n")
+    assert workers.splash_env(2, "/lib/libGLdispatch.so.0") == {
+        "OMP_NUM_THREADS": "2", "LD_PRELOAD": "/lib/libGLdispatch.so.0"}
+    assert workers.splash_env(1, None) == {"OMP_NUM_THREADS": "1"}
+    status = workers.reference_status()
+    assert set(status) == {"pySPlisHSPlasH", "PySPH"} and "ld_preload" in status["pySPlisHSPlasH"]
+    assert all(set(st) >= {"installed", "module", "version"} for st in status.values())
+
+    (tmp_path / "echo_worker.py").write_text(
+        "import os, sys\nfrom refcodes.common import worker_main\n"
+        "print('a library logging to stdout')\n"
+        "sys.exit(worker_main(lambda cfg: {'cfg': cfg, 'x': os.environ.get('TELESPH_X')},"
+        " sys.argv[1:], 'usage'))\n")
+    env = {"PYTHONPATH": str(tmp_path), "TELESPH_X": "y"}
+    r = workers.run_worker({"n": 1}, env, module="echo_worker")
+    assert r["cfg"] == {"n": 1} and r["x"] == "y" and r["process_s"] > 0
+    assert "other_cores" in r and "other_cpu_s" in r
+    with pytest.raises(workers.WorkerError) as err:
+        workers.run_worker({}, module="refcodes.no_such_worker")
+    assert "No module named" in err.value.stderr
+
+
 def test_skin_quick(tmp_path):
     r = subprocess.run([sys.executable, "-m", "benchmarks", "skin", "--quick", "--out",
                         str(tmp_path)], cwd=ROOT, capture_output=True, text=True, timeout=600)

@@ -1,4 +1,7 @@
-"""The speed-accuracy trade-off study runs and its Pareto front is right (no timing assertions)."""
+"""The speed-accuracy trade-off study runs and its Pareto front is right (no timing assertions).
+
+Its points are runs of the validation cases' own scenes with the point's keys as overrides,
+each in its run directory, timed and measured from there."""
 
 import json
 import math
@@ -43,6 +46,11 @@ def test_tradeoff_quick(tmp_path):
             assert math.isfinite(p["error"]) and p["error"] >= 0, (name, p["id"])
             assert p["wall_s"] > 0 and p["steps"] > 0 and p["particles"] > 0, (name, p["id"])
             assert p["set"]["solver.threads"] == 1
+            run_dir = tmp_path / "runs" / "tradeoff" / name / p["id"]
+            info = json.loads((run_dir / "run.json").read_text())
+            assert info["status"] == "completed" and info["steps"] == p["steps"]
+            assert p["wall_s"] == sum(info["stage_seconds"].values())  # the run's own record
+            assert info["validation"]["params"]["sets"] == p["set"]
         centre = next(q for q in mine if q["preset"] == prob["centre"])
         for p in mine:  # one knob away from the centre, the rest at the centre
             if p["knob"] in ("cfl", "support_ratio", "eos", "precision"):
@@ -59,3 +67,23 @@ def test_tradeoff_quick(tmp_path):
                             for q in mine)
             assert (p["id"] in front) == (not dominated), (name, p["id"])
     assert seen == KNOBS
+
+
+def test_a_points_keys_reach_its_scene():
+    """Every quick point's keys are overrides of its case's scene, validated as a file is
+    (the study chooses the points; validation.tradeoff_points runs them, by module name)."""
+    from benchmarks import tradeoff
+    from validation import tradeoff_points
+
+    assert not hasattr(tradeoff, "_instrumented") and not hasattr(tradeoff, "apply_keys")
+    assert set(tradeoff_points.PROBLEMS) == {p.name for p in tradeoff.PROBLEMS}
+    for problem in tradeoff.PROBLEMS:
+        for label, sets, resolution in tradeoff._points(problem, True):
+            sc, _ = tradeoff_points.PROBLEMS[problem.name].scene(sets, resolution, True)
+            assert sc.solver.cfl == sets["solver.cfl"], (problem.name, label["id"])
+            assert sc.solver.precision == sets["solver.precision"]
+            assert sc.solver.threads == 1
+            assert sc.material.eos == sets["material.eos"]
+            if problem.has_walls:
+                assert sc.walls.model == sets["walls.model"]
+                assert sc.solver.support_ratio == sets["solver.support_ratio"]

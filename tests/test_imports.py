@@ -111,6 +111,12 @@ def test_no_import_cycles_in_the_package():
 
 
 def test_no_study_imports_another():
+    """validation, benchmarks and paper_figures share only telesph and refcodes (the
+    reference-code harness), which imports no study."""
+    for path in (ROOT / "refcodes").rglob("*.py"):
+        package = ".".join(path.relative_to(ROOT).with_suffix("").parts[:-1])
+        studies = {m.split(".")[0] for m in imports_of(path, package)} & set(STUDIES)
+        assert not studies, f"{path.relative_to(ROOT)} imports {studies}"
     for study in STUDIES:
         for path in (ROOT / study).rglob("*.py"):
             package = ".".join(path.relative_to(ROOT).with_suffix("").parts[:-1])

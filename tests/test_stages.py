@@ -118,3 +118,13 @@ def test_the_check_catches_an_undeclared_read_and_write(tmp_path):
     clean.particles["p_bb"][:] = -1.0
     lying.run(clean)
     assert not (clean.particles["p_bb"] == -1.0).all()  # p_bb written though not declared
+
+
+def test_simulation_holds_the_scene_the_context_and_the_plan_only(tmp_path):
+    path = tmp_path / "probe.toml"
+    path.write_text(PROBE_2D)
+    sim = Simulation(scenefile.load(str(path)))
+    assert set(vars(sim)) == {"scene", "ctx", "plan"}
+    text = sim.describe_plan()
+    for stage in sim.stages:  # telesph plan prints what each stage reads and writes
+        assert f"reads {', '.join(stage.reads)}; writes {', '.join(stage.writes)}" in text

@@ -1,7 +1,9 @@
 """The validation suite runs (--quick) and its physics checks hold where they are met.
 
 Known misses are listed with their reason; every other check must pass, so
-a regression in any of them fails this test.
+a regression in any of them fails this test. Every run of a case leaves its run
+directory under ``OUT/runs/CASE``, and the case's checks are what ``measure``
+reads back from those directories.
 """
 
 import json
@@ -30,6 +32,20 @@ def test_validation_quick(tmp_path):
         data = json.loads((tmp_path / f"{case}.json").read_text())
         assert data["wall_s"] > 0
     checks = summary["checks"]
+    # every run went through a run directory, and measuring them again gives the same checks
+    from validation.__main__ import CASES
+
+    for case in ("damped_spring", "hydrostatic", "archimedes", "penetration"):
+        module = CASES[case]
+        for name, _ in module.runs(True):
+            info = json.loads((tmp_path / "runs" / case / name / "run.json").read_text())
+            assert info["status"] in ("completed", "diverged"), (case, name)
+            assert info["validation"]["case"] == case
+            assert any((tmp_path / "runs" / case / name / "frames").glob("*.vtu"))
+        again, _ = module.measure(tmp_path / "runs" / case, True)
+        mine = [c for c in checks if c["case"] == case]
+        assert [(c.metric, c.value) for c in again] == [(c["metric"], c["value"])
+                                                       for c in mine], case
     for c in checks:
         assert set(c) >= {"case", "metric", "value", "reference", "tolerance", "passed"}
     spring = [c for c in checks if c["case"] == "damped_spring"]
@@ -67,6 +83,7 @@ def test_a_run_of_some_cases_keeps_the_others_latest_entries():
 
 def test_dam_break_quick_writes_the_front_as_csv(tmp_path):
     import csv
+    import json
 
     r = subprocess.run([sys.executable, "-m", "validation", "dam_break", "--quick", "--out",
                         str(tmp_path)], cwd=ROOT, capture_output=True, text=True, timeout=600)
@@ -74,6 +91,10 @@ def test_dam_break_quick_writes_the_front_as_csv(tmp_path):
     with open(tmp_path / "dam_break_front.csv") as f:
         rows = list(csv.DictReader(f))
     assert {row["a_over_l"] for row in rows} == {"10", "20"}  # the quick resolutions
+    for cells in (10, 20):  # each through its run directory
+        info = json.loads((tmp_path / "runs" / "dam_break" / f"a_over_l_{cells}" /
+                           "run.json").read_text())
+        assert info["status"] == "completed" and info["validation"]["params"]["cells"] == cells
     for cells in ("10", "20"):
         T = [float(row["T"]) for row in rows if row["a_over_l"] == cells]
         Z = [float(row["Z"]) for row in rows if row["a_over_l"] == cells]

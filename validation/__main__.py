@@ -4,6 +4,12 @@ Runs the cases (default: all), writes ``DIR/CASE.png`` and ``DIR/CASE.json``
 per case and ``DIR/summary.json``; a run of some cases keeps the other
 cases' latest entries in ``summary.json`` (each case records its commit and
 date). Prints this run's checks and exits 1 when one of them failed.
+
+Every simulation of a case is a run of its ``scene(quick, ...)`` through
+``telesph.runner.Run`` into a run directory ``DIR/runs/CASE/NAME``
+(``scene.toml``, ``run.json``, ``diagnostics.csv``, ``frames/``), replaced on
+the next run; the case's checks are what its ``measure`` reads from them, so
+``measure`` can be rerun on the directories without running anything.
 """
 
 from __future__ import annotations
@@ -69,6 +75,7 @@ def main(argv: list[str] | None = None) -> int:
                                                           "series": series}))
         summary["cases"][name] = {"wall_s": clock.seconds,
                                   "particles": series.get("particles"),
+                                  "runs": f"runs/{name}",  # relative to DIR
                                   "commit": summary["commit"],
                                   "created_utc": provenance_block()["created_utc"]}
         summary["checks"] += [asdict(c) for c in checks]

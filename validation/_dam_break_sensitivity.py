@@ -5,10 +5,10 @@ for each variant of :data:`VARIANTS` (walls, kernel and support, viscosity,
 EOS) and prints the RMS error against Martin & Moyce for T <= 3 of the
 furthest-particle front (the case's check) and of the clustered front
 (particles with at least 3 fluid neighbours in the support), and Z at T = 3.
-With PySPH installed, also PySPH's own dam break at a/l = 20 for its
-artificial viscosity alpha = 0.02, 0.1 (its default) and 0.3. Not part of
-the suite (about two minutes); it backs the cause stated in
-:mod:`validation.dam_break`.
+With PySPH installed, also PySPH's own dam break at a/l = 20
+(:mod:`refcodes.pysph_dam_break_2d`) for its artificial viscosity alpha =
+0.02, 0.1 (its default) and 0.3. Not part of the suite (about two
+minutes); it backs the cause stated in :mod:`validation.dam_break`.
 """
 
 from __future__ import annotations
@@ -50,14 +50,14 @@ def main(argv: list[str]) -> int:
             rows.append(row)
             print(f"telesph {name:<50} a/l = {cells}: RMS {row['rms']:.3f}, clustered "
                   f"{row['rms_clustered']:.3f}, Z(T = 3) {row['Z_T3']:.2f}", flush=True)
-    from benchmarks.throughput import reference_status, run_worker
+    from refcodes.workers import PYSPH_2D_WORKER, reference_status, run_worker
 
     if reference_status()["PySPH"]["installed"]:
         dx = REFERENCE_WIDTH / 20
         for alpha in PYSPH_ALPHA:
             cfg = {"dx": dx, "t_end": 1.05 * T_MAX / math.sqrt(2 * G / (REFERENCE_WIDTH + dx)),
                    "options": ["--alpha", alpha]}
-            p = run_worker(cfg, {"OMP_NUM_THREADS": "1"}, module="validation._pysph_dam_break")
+            p = run_worker(cfg, {"OMP_NUM_THREADS": "1"}, module=PYSPH_2D_WORKER)
             c = p["lattice"]
             row = {"code": "PySPH", "variant": f"alpha {alpha}", "cells": 20,
                    "rms": rms_error(c["T"], c["Z"], t_exp, z_exp),

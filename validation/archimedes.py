@@ -32,20 +32,30 @@ paper's, and ``volume``, rest-volume summation).
     over t = 3-8 s changes sign, interpolated linearly between the swept s.
     For L^dens off, literal, body_fluid and rest_volume (volume summation
     only), body-body pressure off and on. Target |s_measured - s*| <= 0.03.
+
+Each run (:func:`runs`; its scene :func:`scene`) goes through
+``telesph.runner.Run`` into ``DIR/runs/archimedes/NAME`` and is measured from
+that run directory alone (:func:`measure_run`), from its frames, one every
+:data:`FRAMES` seconds of simulated time (0.008 s in (a), with the particles'
+acceleration and mass; 0.02 s in (b); 0.05 s in (c)): the averages and fits
+above are over the frames in their windows.
 """
 
 from __future__ import annotations
 
 import itertools
 import math
+import sys
+from pathlib import Path
 
 import numpy as np
 
-from telesph import Domain, FluidBlock, Material, Scene, Simulation, Solver, Walls
+from telesph import Domain, FluidBlock, Material, Scene, Solver, Walls
 from telesph.scene import Actuation, Body
 
-from .common import Timer, within
+from .common import within
 from .hydrostatic import surface_height
+from .runs import frames, params_of, particle_count, run_all, run_info, scene_of, with_sets
 
 NAME = "archimedes"
 G = 6.0
@@ -74,34 +84,63 @@ def box(lo, hi, sg: float, **kw) -> Body:
                 k=4e5, d=2000.0, h_spr=2.4, **kw)
 
 
-def _body(sim: Simulation) -> np.ndarray:
-    return sim.particles["phase"] > 0
+# Per part: simulated time between frames (s) and the frame fields its measurement reads.
+# Until these ran through run directories the parts sampled the state every 5 / 10 / 10
+# steps (dt = 1.6e-3 s in --quick: every 0.008 / 0.016 / 0.022 s).
+FRAMES = {"a": (0.008, ("acceleration", "mass", "phase")), "b": (0.02, ("phase",)),
+          "c": (0.05, ("phase",))}
+T_END = {"a": (5.0, 20.0), "b": (10.0, 45.0), "c": (6.0, 8.0)}  # (--quick, full), s
+SIZE = {"a": (4.0, 10.0), "b": (4.0, 12.0), "c": (4.0, 6.0)}  # the box's side / height, m
+WINDOW = {"a": (2.0, 12.0), "b": (3.0, 22.0), "c": (5.0, 5.0)}  # averaged over the last, s
 
 
-def fixed_force(density: str, quick: bool, side: float | None = None) -> dict:
-    """(a): time-averaged vertical fluid force on a pinned, fully submerged box."""
-    side = side or (4.0 if quick else 10.0)
-    width, depth = 4 * side, 3 * side
-    t_end, window = (5.0, 2.0) if quick else (20.0, 12.0)
-    c = (width / 2, depth / 2)
-    lo, hi = (c[0] - side / 2, c[1] - side / 2), (c[0] + side / 2, c[1] + side / 2)
-    body = box(lo, hi, 0.5, pin="region", pin_lo=(lo[0] - 1, lo[1] - 1),
-               pin_hi=(hi[0] + 1, hi[1] + 1))
-    sim = Simulation(tank(width, depth, body, density, t_end))
-    with Timer() as clock:
-        sim.run(t_end=t_end - window)
-        t, f = [], []
-        while sim.t < t_end:
-            sim.run(steps=5)
-            sel = _body(sim)
-            t.append(sim.t)
-            f.append(float(np.sum(sim.particles["m"][sel] * sim.particles["a"][sel, 1])))
-    ref = RHO0 * G * side * side
-    # standard error of the mean from 8 consecutive blocks (the force is noisy and correlated)
-    blocks = np.array([np.mean(b) for b in np.array_split(np.asarray(f), 8)]) / ref
-    return {"density": density, "t": t, "force": f, "reference": ref,
-            "ratio": float(np.mean(f) / ref), "stderr": float(blocks.std(ddof=1) / math.sqrt(8)),
-            "particles": int(sim.particles.n), "steps": sim.step_count, "wall_s": clock.seconds}
+def scene(quick: bool, part: str = "b", density: str = "volume", size: float | None = None,
+          s: float = 0.85, ldens: str = "body_fluid", body_pressure: bool = False,
+          sets=None) -> Scene:
+    """The tank of one run of part ``part`` (``"a"``, ``"b"`` or ``"c"``) with ``density``
+    summation (``solver.density``).
+
+    (a): a pinned box, ``size`` = its side (m; default 4 in --quick, 10); (b): a free box of
+    height ``size`` (default 4 in --quick, 12) and twice as wide, released at a draft of 0.4
+    of its height; (c): a submerged box contracted by ``s`` (``actuation.unit = "strain"``)
+    with ``ldens`` and ``body_pressure`` (``body.ldens``, ``body.body_pressure``). Frames by
+    :data:`FRAMES`. ``sets``: more scene keys (``{"solver.cfl": 0.3}``), as ``--set`` gives
+    them.
+    """
+    if part not in T_END:
+        raise ValueError(f"part {part!r}: a, b or c")
+    t_end = T_END[part][0 if quick else 1]
+    size = box_size(part, quick, size)
+    if part == "a":
+        side = size
+        width, depth = 4 * side, 3 * side
+        c = (width / 2, depth / 2)
+        lo, hi = (c[0] - side / 2, c[1] - side / 2), (c[0] + side / 2, c[1] + side / 2)
+        body = box(lo, hi, 0.5, pin="region", pin_lo=(lo[0] - 1, lo[1] - 1),
+                   pin_hi=(hi[0] + 1, hi[1] + 1))
+        sc = tank(width, depth, body, density, t_end)
+    elif part == "b":
+        bh = size
+        bw = 2 * bh
+        width, depth = 4 * bw, 3 * bh
+        bottom = depth - 0.4 * bh
+        lo, hi = (width / 2 - bw / 2, bottom), (width / 2 + bw / 2, bottom + bh)
+        sc = tank(width, depth, box(lo, hi, 0.5), density, t_end)
+    else:
+        side = size
+        width, depth = (16.0, 14.0) if quick else (24.0, 22.0)
+        c = (width / 2, depth / 2)
+        lo, hi = (c[0] - side / 2, c[1] - side / 2), (c[0] + side / 2, c[1] + side / 2)
+        body = box(lo, hi, 0.7, ldens=ldens, body_pressure=body_pressure)
+        act = Actuation(body=0, times=(0.0, 1.0), forces=(0.0, 1.0 - s), unit="strain")
+        sc = tank(width, depth, body, density, t_end, [act])
+    sc.output.frame_interval, sc.output.fields = FRAMES[part]
+    return with_sets(sc, sets)
+
+
+def box_size(part: str, quick: bool, size: float | None = None) -> float:
+    """The box's side (a, c) or height (b) of a run, m: ``size``, else the mode's default."""
+    return size or SIZE[part][0 if quick else 1]
 
 
 def _axes(x: np.ndarray) -> tuple[np.ndarray, float]:
@@ -112,62 +151,93 @@ def _axes(x: np.ndarray) -> tuple[np.ndarray, float]:
     return c, math.degrees(math.atan2(major[1], major[0]) % math.pi)
 
 
-def floating_draft(density: str, quick: bool, bh: float | None = None) -> dict:
-    """(b): equilibrium draft of a free box of specific gravity 0.5 (2 bh x bh)."""
-    bh = bh or (4.0 if quick else 12.0)
+def part_of(sc: Scene) -> str:
+    """Which part a scene of the case is: ``"a"`` (pinned box), ``"c"`` (actuated), ``"b"``."""
+    if sc.body[0].pin != "none":
+        return "a"
+    return "c" if sc.actuation else "b"
+
+
+def _record(run_dir: Path, quick: bool) -> tuple[dict, Scene, float, float, float]:
+    """The run's run.json, its scene, t_end, averaging window (s) and the box's side (a, c)
+    or height (b) as built (m)."""
+    sc = scene_of(run_dir)
+    part = part_of(sc)
+    b = sc.body[0]
+    size = b.hi[1] - b.lo[1] if part == "b" else b.hi[0] - b.lo[0]
+    return run_info(run_dir), sc, sc.solver.t_end, WINDOW[part][0 if quick else 1], size
+
+
+def fixed_force(run_dir: Path, quick: bool) -> dict:
+    """(a): time-averaged vertical fluid force on the pinned box, from the frames of the
+    last window: sum of m a_y over its particles per frame."""
+    info, sc, t_end, window, side = _record(run_dir, quick)
+    t, f = [], []
+    for fr in frames(run_dir, t_min=t_end - window):
+        sel = fr.phase > 0
+        t.append(fr.t)
+        f.append(float(np.sum(fr.fields["mass"][sel] * fr.fields["acceleration"][sel, 1])))
+    ref = RHO0 * G * side * side
+    # standard error of the mean from 8 consecutive blocks (the force is noisy and correlated)
+    blocks = np.array([np.mean(b) for b in np.array_split(np.asarray(f), 8)]) / ref
+    return {"density": sc.solver.density, "t": t, "force": f, "reference": ref,
+            "ratio": float(np.mean(f) / ref), "stderr": float(blocks.std(ddof=1) / math.sqrt(8)),
+            "particles": particle_count(run_dir), "steps": info["steps"],
+            "wall_s": info["wall_s"]}
+
+
+def floating_draft(run_dir: Path, quick: bool) -> dict:
+    """(b): draft of the free box of specific gravity 0.5 (2 bh x bh) per frame, and its
+    mean over the last window."""
+    info, sc, t_end, window, bh = _record(run_dir, quick)
     bw = 2 * bh
-    width, depth = 4 * bw, 3 * bh
-    t_end, window = (10.0, 3.0) if quick else (45.0, 22.0)  # full: about two seiche periods
-    bottom = depth - 0.4 * bh
-    lo, hi = (width / 2 - bw / 2, bottom), (width / 2 + bw / 2, bottom + bh)
-    sim = Simulation(tank(width, depth, box(lo, hi, 0.5), density, t_end))
-    with Timer() as clock:
-        t, draft, tilt = [], [], []
-        while sim.t < t_end:
-            sim.run(steps=10)
-            P = sim.particles
-            xb = P.x[_body(sim)][:, :2].astype(float)
-            c, angle = _axes(xb)
-            tilt_deg = min(angle, 180 - angle)
-            xf = P.x[sim.fluid()][:, :2].astype(float)
-            away = np.abs(xf[:, 0] - c[0]) > 0.5 * bw + 2 * L
-            level = surface_height(xf[away], L)
-            t.append(sim.t)
-            draft.append(level - (c[1] - 0.5 * bh * math.cos(math.radians(tilt_deg))))
-            tilt.append(tilt_deg)
+    t, draft, tilt = [], [], []
+    for fr in frames(run_dir, t_min=1e-12):  # every frame after the start
+        x = fr.points[:, :2].astype(float)
+        xb = x[fr.phase > 0]
+        c, angle = _axes(xb)
+        tilt_deg = min(angle, 180 - angle)
+        xf = x[fr.phase == 0]
+        away = np.abs(xf[:, 0] - c[0]) > 0.5 * bw + 2 * L
+        level = surface_height(xf[away], L)
+        t.append(fr.t)
+        draft.append(level - (c[1] - 0.5 * bh * math.cos(math.radians(tilt_deg))))
+        tilt.append(tilt_deg)
     t, draft = np.array(t), np.array(draft)
     last = t > t_end - window
-    return {"density": density, "t": t, "draft_over_height": draft / bh,
+    return {"density": sc.solver.density, "t": t, "draft_over_height": draft / bh,
             "ratio": float(np.mean(draft[last]) / (0.5 * bh)),
-            "tilt_deg": float(np.max(np.array(tilt)[last])), "particles": int(sim.particles.n),
-            "steps": sim.step_count, "wall_s": clock.seconds}
+            "tilt_deg": float(np.max(np.array(tilt)[last])),
+            "particles": particle_count(run_dir),
+            "steps": info["steps"], "wall_s": info["wall_s"]}
 
 
-def squeezed(s: float, density: str, ldens: str, body_pressure: bool, quick: bool) -> dict:
-    """(c): mean vertical velocity (m/s) of a submerged box of s.g. 0.7 contracted by s."""
-    width, depth, side = (16.0, 14.0, 4.0) if quick else (24.0, 22.0, 6.0)
-    t_end = 6.0 if quick else 8.0
-    c = (width / 2, depth / 2)
-    lo, hi = (c[0] - side / 2, c[1] - side / 2), (c[0] + side / 2, c[1] + side / 2)
-    body = box(lo, hi, 0.7, ldens=ldens, body_pressure=body_pressure)
-    act = Actuation(body=0, times=(0.0, 1.0), forces=(0.0, 1.0 - s), unit="strain")
-    sim = Simulation(tank(width, depth, body, density, t_end, [act]))
-    with Timer() as clock:
-        t, z, area = [], [], []
-        while sim.t < t_end:
-            sim.run(steps=10)
-            xb = sim.particles.x[_body(sim)][:, :2].astype(float)
-            t.append(sim.t)
-            z.append(float(xb[:, 1].mean()))
-            area.append(float(np.prod(np.ptp(xb, axis=0) + LB)))
+def squeezed(run_dir: Path, quick: bool) -> dict:
+    """(c): mean vertical velocity (m/s) of the submerged box contracted by s: the slope of
+    its mean height over the frames of the last window."""
+    info, sc, t_end, window, side = _record(run_dir, quick)
+    t, z, area = [], [], []
+    for fr in frames(run_dir):
+        xb = fr.points[fr.phase > 0][:, :2].astype(float)
+        t.append(fr.t)
+        z.append(float(xb[:, 1].mean()))
+        area.append(float(np.prod(np.ptp(xb, axis=0) + LB)))
     t, z = np.array(t), np.array(z)
-    late = t >= t_end - 5.0
+    late = t >= t_end - window
     slope = float(np.polyfit(t[late], z[late], 1)[0])
-    return {"s": s, "density": density, "ldens": ldens, "body_pressure": body_pressure,
+    s = params_of(run_dir)["params"].get("s", 1.0 - sc.actuation[0].forces[-1])
+    return {"s": s, "density": sc.solver.density, "ldens": sc.body[0].ldens,
+            "body_pressure": sc.body[0].body_pressure,
             "t": t, "z": z - z[0], "velocity": slope,
             "area_ratio": float(np.mean(np.array(area)[late]) / side**2),
-            "particles": int(sim.particles.n), "steps": sim.step_count,
-            "wall_s": clock.seconds}
+            "particles": particle_count(run_dir), "steps": info["steps"],
+            "wall_s": info["wall_s"]}
+
+
+def measure_run(run_dir: Path, quick: bool) -> dict:
+    """The measurement of one run directory of the case, by its part (:func:`part_of`)."""
+    part = part_of(scene_of(run_dir))
+    return {"a": fixed_force, "b": floating_draft, "c": squeezed}[part](run_dir, quick)
 
 
 def threshold(svals: list[float], vel: list[float]) -> float:
@@ -193,39 +263,64 @@ def variants(quick: bool):
     return combos
 
 
+def s_values(quick: bool) -> list[float]:
+    """The contraction factors s swept in part (c)."""
+    return ([0.95, 0.85, 0.75] if quick else
+            [0.95, 0.9, 0.87, 0.85, 0.83, 0.81, 0.79, 0.77, 0.74, 0.7])
+
+
 S_ANALYTIC = math.sqrt(0.7)
 
 
+def runs(quick: bool) -> list[tuple[str, dict]]:
+    """(run directory name, ``scene()`` keywords) of every run of the case, in order."""
+    out = []
+    for density in ("volume",) if quick else DENSITIES:
+        out += [(f"a_{density}", {"part": "a", "density": density}),
+                (f"b_{density}", {"part": "b", "density": density})]
+    for density, ldens, bp in variants(quick):
+        out += [(f"c_{density}_{ldens}_bp{'on' if bp else 'off'}_s{s:g}",
+                 {"part": "c", "density": density, "ldens": ldens, "body_pressure": bp,
+                  "s": s}) for s in s_values(quick)]
+    return out
+
+
 def run(out, quick: bool) -> tuple[list, dict]:
-    """Parts (a)-(c); checks per density formulation and L^dens variant."""
+    """Every run of :func:`runs` through a run directory under ``out/runs/archimedes``,
+    then :func:`measure` on what they hold."""
+    return run_all(sys.modules[__name__], out, quick)
+
+
+def measure(run_dir: Path, quick: bool) -> tuple[list, dict]:
+    """Parts (a)-(c) from the case's folder of run directories (one per entry of
+    :func:`runs`); checks per density formulation and L^dens variant."""
     checks, series = [], {"fixed": [], "float": [], "squeeze": []}
-    densities = ("volume",) if quick else DENSITIES
-    for density in densities:
-        r = fixed_force(density, quick)
+    done = {name: measure_run(Path(run_dir) / name, quick) for name, _ in runs(quick)}
+    for density in ("volume",) if quick else DENSITIES:
+        r = done[f"a_{density}"]
         series["fixed"].append(r)
         checks.append(within(NAME, f"(a) {density}: fluid force / (rho0 g V)", r["ratio"], 1.0,
                              0.05, note=f"standard error of the mean {r['stderr']:.3f}",
                              params={k: r[k] for k in ("particles", "steps", "wall_s")}))
-        r = floating_draft(density, quick)
+        r = done[f"b_{density}"]
         series["float"].append(r)
         checks.append(within(NAME, f"(b) {density}: draft / (0.5 height), s.g. 0.5", r["ratio"],
                              1.0, 0.05, note=f"max tilt {r['tilt_deg']:.2f} deg",
                              params={k: r[k] for k in ("particles", "steps", "wall_s")}))
-    svals = ([0.95, 0.85, 0.75] if quick else
-             [0.95, 0.9, 0.87, 0.85, 0.83, 0.81, 0.79, 0.77, 0.74, 0.7])
+    svals = s_values(quick)
     thresholds = []
     for density, ldens, bp in variants(quick):
-        runs = [squeezed(s, density, ldens, bp, quick) for s in svals]
-        series["squeeze"] += runs
-        s_meas = threshold(svals, [r["velocity"] for r in runs])
+        runs_ = [done[f"c_{density}_{ldens}_bp{'on' if bp else 'off'}_s{s:g}"] for s in svals]
+        series["squeeze"] += runs_
+        s_meas = threshold(svals, [r["velocity"] for r in runs_])
         label = f"{density}, ldens {ldens}, body pressure {'on' if bp else 'off'}"
         thresholds.append({"density": density, "ldens": ldens, "body_pressure": bp,
                            "threshold": s_meas})
-        value = s_meas if np.isfinite(s_meas) else (1.0 if runs[0]["velocity"] <= 0 else 0.0)
+        value = s_meas if np.isfinite(s_meas) else (1.0 if runs_[0]["velocity"] <= 0 else 0.0)
         checks.append(within(NAME, f"(c) {label}: sink threshold s", value, S_ANALYTIC, 0.03,
                              note="no sign change in the sweep" if not np.isfinite(s_meas)
                              else "", params={"s": svals, "velocities": [r["velocity"]
-                                                                           for r in runs]}))
+                                                                          for r in runs_]}))
     series["thresholds"] = thresholds
     series["particles"] = sum(r["particles"] for part in ("fixed", "float", "squeeze")
                               for r in series[part])

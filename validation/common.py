@@ -2,17 +2,15 @@
 
 from __future__ import annotations
 
-import json
-import os
 import time
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 
 import matplotlib
 
 matplotlib.use("Agg")
 
 from telesph import provenance  # noqa: E402
+from telesph.provenance import write_json  # noqa: E402, F401  (atomic, numpy-safe; re-exported)
 
 
 @dataclass
@@ -44,18 +42,9 @@ def at_most(case: str, metric: str, value: float, limit: float, note: str = "",
                  params or {})
 
 
-def write_json(path: Path, data) -> None:
-    """Write JSON atomically (temporary name, then rename)."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    tmp.write_text(json.dumps(data, indent=2, default=float) + "\n")
-    os.replace(tmp, path)
-
-
 def provenance_block() -> dict:
-    """Commit, machine and versions for results files."""
-    return {"commit": provenance.git_commit(), "machine": provenance.machine_info(),
-            "versions": provenance.versions(), "created_utc": provenance.utc_now()}
+    """Commit, machine, versions and UTC time for results files (telesph.provenance.record)."""
+    return provenance.record()
 
 
 class Timer:

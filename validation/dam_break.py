@@ -15,6 +15,12 @@ that of PySPH's own 2D dam break at the same a/l (plotted dashed; its tank
 is 4a long, so its front stops at the far wall at T ~ 2.9, after the last
 point compared, T = 2.55).
 
+Each run (:func:`runs`; its scene :func:`scene`) goes through
+``telesph.runner.Run`` into ``DIR/runs/dam_break/NAME`` and its front is read
+from its frames (:func:`measure_run`), one every :data:`FRAME_INTERVAL` =
+0.002 s (T steps of 0.014; until then the front was sampled every 10 steps:
+T steps of 0.028 and 0.014 at a/l = 10 and 20), from the first at T = 0.
+
 Why it misses (measured with :mod:`validation._dam_break_sensitivity`; a/l =
 20 / 40, RMS): the lead is not telesph's alone. PySPH's example (Wendland
 quintic at 2 h = 2.6 dx, Tait gamma 7, c = 10 sqrt(2 g H), artificial
@@ -43,10 +49,11 @@ from pathlib import Path
 
 import numpy as np
 
-from telesph import Simulation, scenes
+from telesph import scenes
+from telesph.metrics import clustered_front
 
-from ._pysph_dam_break import clustered_front
-from .common import Timer, at_most
+from .common import at_most
+from .runs import execute, frames, params_of, run_info, scene_of, with_sets
 
 NAME = "dam_break"
 A = 0.4  # column width, m
@@ -63,34 +70,65 @@ def experiment() -> tuple[np.ndarray, np.ndarray]:
     return data[:, 0], data[:, 1]
 
 
-def front(cells: int, walls: str = "free_slip", material: dict | None = None,
-          **solver) -> dict:
-    """Run the collapse with ``cells`` particles across the column; (T, Z) series.
+FRAME_INTERVAL = 0.002  # s between frames, the front's samples: T steps of 0.0140
+
+
+def scene(quick: bool, cells: int | None = None, walls: str = "free_slip",
+          material: dict | None = None, sets=None, **solver):
+    """The collapse with ``cells`` particles across the column (default 10 in --quick, 20),
+    run to 1.05 x T_MAX in Martin & Moyce's time, a frame (positions, phase) every
+    :data:`FRAME_INTERVAL`.
 
     ``walls``, ``material`` (Material fields) and ``solver`` (Solver fields)
     change the scene, for the sensitivity runs; the case runs the defaults.
-    ``Z`` is the furthest particle plus half a spacing, ``Z_clustered`` the
-    furthest one with at least :data:`NEIGHBOURS` fluid neighbours within the
-    support radius, plus half a spacing.
+    ``sets``: more scene keys (``{"solver.kernel": "wendland"}``), as ``--set`` gives them.
     """
-    spacing = A / cells
-    sc = scenes.dam_break(dim=2, spacing=spacing, width=A, tank=6.0 * A, walls=walls, **solver)
+    cells = cells or (10 if quick else 20)
+    solver.setdefault("t_end", T_MAX / math.sqrt(2 * G / A) * 1.05)
+    sc = scenes.dam_break(dim=2, spacing=A / cells, width=A, tank=6.0 * A, walls=walls,
+                          **solver)
     for key, value in (material or {}).items():
         setattr(sc.material, key, value)
-    sim = Simulation(sc)
+    sc.output.frame_interval = FRAME_INTERVAL
+    sc.output.fields = ("phase",)
+    return with_sets(sc, sets)
+
+
+def measure_run(run_dir: Path) -> dict:
+    """The (T, Z) series of one run, from its frames: ``Z`` is the furthest fluid particle
+    plus half a spacing, ``Z_clustered`` the furthest one with at least :data:`NEIGHBOURS`
+    fluid neighbours within the support radius, plus half a spacing."""
+    sc, info, rec = scene_of(run_dir), run_info(run_dir), params_of(run_dir)
+    spacing, h = sc.spacing, sc.support
     scale = math.sqrt(2 * G / A)
-    t_end = T_MAX / scale * 1.05
-    T, Z, Zc = [0.0], [1.0], [1.0]
-    with Timer() as clock:
-        while sim.t < t_end:
-            sim.run(steps=10)
-            x = sim.particles.x[sim.fluid()][:, :2]
-            T.append(sim.t * scale)
-            Z.append((x[:, 0].max() + 0.5 * spacing) / A)
-            Zc.append((clustered_front(x, sim.k.h, NEIGHBOURS) + 0.5 * spacing) / A)
-    return {"cells": cells, "spacing": spacing, "T": np.array(T), "Z": np.array(Z),
-            "Z_clustered": np.array(Zc), "particles": int(sim.fluid().sum()),
-            "steps": sim.step_count, "wall_s": clock.seconds}
+    T, Z, Zc = [], [], []
+    for fr in frames(run_dir):
+        x = fr.points[fr.phase == 0][:, :2]
+        T.append(fr.t * scale)
+        Z.append((x[:, 0].max() + 0.5 * spacing) / A)
+        Zc.append((clustered_front(x, h, NEIGHBOURS) + 0.5 * spacing) / A)
+    return {"cells": rec["params"]["cells"], "spacing": spacing, "T": np.array(T),
+            "Z": np.array(Z), "Z_clustered": np.array(Zc),
+            "particles": int(info["particles"]["fluid"]), "steps": info["steps"],
+            "wall_s": info["wall_s"], "run_dir": str(run_dir)}
+
+
+def front(cells: int, walls: str = "free_slip", material: dict | None = None,
+          out: Path | None = None, **solver) -> dict:
+    """Run the collapse (:func:`scene`) into the run directory ``out`` (default a temporary
+    one, removed) and return its (T, Z) series (:func:`measure_run`)."""
+    import tempfile
+
+    sc = scene(False, cells, walls, material, **solver)
+    params = {"cells": cells, "walls": walls, "material": material or {}, **solver}
+    if out is not None:
+        execute(sc, Path(out), case=NAME, params=params)
+        return measure_run(Path(out))
+    with tempfile.TemporaryDirectory(prefix="dam_break_") as tmp:
+        execute(sc, Path(tmp), case=NAME, params=params)
+        r = measure_run(Path(tmp))
+    r["run_dir"] = None
+    return r
 
 
 def rms_error(T, Z, t_exp: np.ndarray, z_exp: np.ndarray) -> float:
@@ -102,11 +140,11 @@ def rms_error(T, Z, t_exp: np.ndarray, z_exp: np.ndarray) -> float:
 def reference(cells_list) -> dict:
     """PySPH's own 2D dam break at a/l = ``cells`` (its 1 m column, dx = 1 m / cells).
 
-    Run by :mod:`validation._pysph_dam_break` in a subprocess, single-threaded;
+    Run by :mod:`refcodes.pysph_dam_break_2d` in a subprocess, single-threaded;
     ``{"skipped": why}`` when PySPH is not installed. Unchecked: its RMS errors
     go into the checks' notes and its fronts into the plot.
     """
-    from benchmarks.throughput import WorkerError, reference_status, run_worker
+    from refcodes.workers import PYSPH_2D_WORKER, WorkerError, reference_status, run_worker
 
     if not reference_status()["PySPH"]["installed"]:
         return {"skipped": "PySPH is not installed (pip install -e .[reference])"}
@@ -116,7 +154,7 @@ def reference(cells_list) -> dict:
         dx = REFERENCE_WIDTH / cells
         cfg = {"dx": dx, "t_end": 1.05 * T_MAX / math.sqrt(2 * G / (REFERENCE_WIDTH + dx))}
         try:
-            r = run_worker(cfg, {"OMP_NUM_THREADS": "1"}, module="validation._pysph_dam_break")
+            r = run_worker(cfg, {"OMP_NUM_THREADS": "1"}, module=PYSPH_2D_WORKER)
         except WorkerError as exc:
             return {"skipped": f"PySPH failed at a/l = {cells}: {str(exc)[:300]}"}
         r["cells"] = cells
@@ -138,31 +176,51 @@ def reference_note(ref: dict, cells: int) -> str:
             f"{r['nominal']['rms']:.3f} over its nominal 1 m")
 
 
+def runs(quick: bool) -> list[tuple[str, dict]]:
+    """(run directory name, ``scene()`` keywords) of the case's runs: two resolutions."""
+    return [(f"a_over_l_{cells}", {"cells": cells}) for cells in ((10, 20) if quick
+                                                                   else (20, 40))]
+
+
 def run(out, quick: bool) -> tuple[list, dict]:
-    """Two resolutions; RMS front error for T <= 3 against the experiment.
+    """Two resolutions through run directories under ``out/runs/dam_break``, then
+    :func:`measure`: RMS front error for T <= 3 against the experiment.
 
     In the full mode PySPH's own dam break runs at the same two a/l, when it
     is installed (about a minute), for comparison (unchecked).
     """
-    t_exp, z_exp = experiment()
-    resolutions = (10, 20) if quick else (20, 40)
+    resolutions = [params["cells"] for _, params in runs(quick)]
     ref = ({"skipped": "the reference code runs only in the full mode"} if quick
            else reference(resolutions))
-    runs, checks = [], []
-    for cells in resolutions:
-        r = front(cells)
+    root = Path(out) / "runs" / NAME
+    for name, params in runs(quick):
+        execute(scene(quick, **params), root / name, case=NAME, params=params)
+    checks, series = measure(root, quick, ref)
+    write_fronts(Path(out) / f"{NAME}_front.csv", series["runs"], ref)
+    return checks, series
+
+
+def measure(run_dir: Path, quick: bool, ref: dict | None = None) -> tuple[list, dict]:
+    """The checks and the series to plot, from the case's folder of run directories (one
+    per entry of :func:`runs`, each read by :func:`measure_run`); ``ref``: the reference
+    code's runs (:func:`reference`), for the notes and the plot."""
+    ref = ref or {"skipped": "no reference run given"}
+    t_exp, z_exp = experiment()
+    runs_, checks = [], []
+    for name, params in runs(quick):
+        r = measure_run(Path(run_dir) / name)
+        cells = params["cells"]
         r["rms"] = rms_error(r["T"], r["Z"], t_exp, z_exp)
         r["rms_clustered"] = rms_error(r["T"], r["Z_clustered"], t_exp, z_exp)
-        runs.append(r)
+        runs_.append(r)
         note = (f"front of the particles with at least {NEIGHBOURS} fluid neighbours in the "
                 f"support (unchecked): RMS {r['rms_clustered']:.3f}; {reference_note(ref, cells)}")
         checks.append(at_most(NAME, f"front RMS error Z, T <= 3, a/l = {cells}", r["rms"], 0.25,
                               note=note,
                               params={k: r[k] for k in ("spacing", "particles", "steps",
                                                         "wall_s")}))
-    write_fronts(Path(out) / f"{NAME}_front.csv", runs, ref)
-    return checks, {"runs": runs, "experiment": {"T": t_exp, "Z": z_exp}, "reference": ref,
-                    "particles": sum(r["particles"] for r in runs)}
+    return checks, {"runs": runs_, "experiment": {"T": t_exp, "Z": z_exp}, "reference": ref,
+                    "particles": sum(r["particles"] for r in runs_)}
 
 
 def write_fronts(path: Path, runs: list[dict], ref: dict) -> None:

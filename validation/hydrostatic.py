@@ -19,17 +19,27 @@ most 3 % and settled, in 2D (at the finest of three spacings, 0.05, 0.025
 and 0.0125 m) and 3D (at the finer of 0.05 and 0.025 m); the coarser
 spacings are reported in the check's note, and the target at the other
 support radius is run for comparison.
+
+Each run (:func:`runs`; its scene :func:`scene`) goes through
+``telesph.runner.Run`` into ``DIR/runs/hydrostatic/NAME`` and is measured from
+that run directory alone (:func:`measure_run`): the pressure is the mean over
+the frames of the last :data:`WINDOW` (one every :data:`FRAME_INTERVAL`),
+positions and density those of the last frame (the final state), the kinetic
+energy the last row of ``diagnostics.csv``.
 """
 
 from __future__ import annotations
 
 import itertools
+import sys
+from pathlib import Path
 
 import numpy as np
 
-from telesph import Simulation, scenes
+from telesph import Scene, scenes
 
-from .common import Timer, at_most
+from .common import at_most
+from .runs import by_id, frames, run_all, run_info, scene_of, steps_table, with_sets
 
 NAME = "hydrostatic"
 G = 9.81
@@ -54,91 +64,133 @@ OTHER_RATIO = {2: 2.0, 3: 2.0}
 WALL_PRESSURE = "extrapolated"
 # Tank width per dimension (m): 3D at 0.025 m in a 1 m tank would be 64k particles.
 WIDTH = {2: 1.0, 3: 0.5}
+# The measured pressure is the mean over the frames of the last WINDOW (s) of a run, written
+# every FRAME_INTERVAL (s): 26 frames (until the runs went through run directories the last
+# 0.25 s were sampled every 10 steps: every 0.009 s, 28 samples, at 0.1 m in --quick).
+WINDOW = 0.25
+FRAME_INTERVAL = 0.01
 
 
 def surface_height(x: np.ndarray, spacing: float) -> float:
     """Median over columns (width one spacing) of the highest particle, + spacing/2."""
     key = np.floor(x[:, :-1] / spacing).astype(np.int64)
-    cols = {}
-    for k, z in zip(map(tuple, key), x[:, -1], strict=True):
-        cols[k] = max(cols.get(k, -np.inf), z)
-    return float(np.median(list(cols.values()))) + 0.5 * spacing
+    _, column = np.unique(key, axis=0, return_inverse=True)
+    column = column.reshape(-1)
+    tops = np.full(column.max() + 1, -np.inf)
+    np.maximum.at(tops, column, x[:, -1])
+    return float(np.median(tops)) + 0.5 * spacing
 
 
-def settle(dim: int, walls: str, eos: str, form: str, kernel: str, ratio: float,
-           spacing: float, t_end: float, width: float = 1.0,
-           wall_pressure: str = "mirror") -> dict:
-    """Run one column (1 m deep, ``width`` m wide) to t_end and measure it; returns metrics
-    and the profile. ``wall_pressure`` is ``walls.pressure`` (wall particles only)."""
-    sc = scenes.hydrostatic(dim=dim, spacing=spacing, width=width, walls=walls, kernel=kernel,
-                            support_ratio=ratio, pressure_force=form, t_end=t_end)
+def scene(quick: bool, dim: int = 2, walls: str = TARGET[0], eos: str = TARGET[1],
+          form: str = TARGET[2], kernel: str = "cubic_spline", ratio: float | None = None,
+          spacing: float | None = None, t_end: float | None = None, width: float | None = None,
+          wall_pressure: str = WALL_PRESSURE, sets=None) -> Scene:
+    """One column, 1 m deep and ``width`` m wide, settled to ``t_end``; by default the
+    checked target (:data:`TARGET`, ``walls.pressure`` :data:`WALL_PRESSURE`, cubic spline
+    at :data:`RATIO`, :data:`WIDTH`) at the mode's coarsest spacing and length.
+
+    ``wall_pressure`` is ``walls.pressure`` (wall particles only). Frames every
+    :data:`FRAME_INTERVAL` with the pressure, density, mass, phase and id: the measured
+    pressure is their mean over the last :data:`WINDOW`. ``sets``: more scene keys
+    (``{"solver.cfl": 0.3}``), as ``--set`` gives them.
+    """
+    spacing = spacing or (0.1 if quick else 0.05)
+    t_end = t_end or ((1.5 if dim == 2 else 1.0) if quick else 3.0)
+    sc = scenes.hydrostatic(dim=dim, spacing=spacing, width=WIDTH[dim] if width is None
+                            else width, walls=walls, kernel=kernel,
+                            support_ratio=RATIO[dim] if ratio is None else ratio,
+                            pressure_force=form, t_end=t_end)
     sc.material.eos = eos
     sc.walls.pressure = wall_pressure
-    sim = Simulation(sc)
-    with Timer() as clock:
-        sim.run(t_end=t_end - 0.25)
-        samples = []
-        while sim.t < t_end:
-            sim.run(steps=10)
-            order = np.argsort(sim.particles["pid"])
-            samples.append(sim.particles["p"][order].astype(float))
-    P = sim.particles
-    order = np.argsort(P["pid"])
-    fluid = (P["phase"] == 0)[order]
-    p = np.mean(samples, axis=0)[fluid]  # time-averaged over the last 0.25 s
-    x = P.x[order][fluid].astype(float)
-    rho = P["rho"][order][fluid].astype(float)
+    sc.output.frame_interval = FRAME_INTERVAL
+    sc.output.fields = ("pressure", "density", "mass", "phase", "id")
+    return with_sets(sc, sets)
+
+
+def measure_run(run_dir: Path) -> dict:
+    """Metrics and profile of one settled column, from its run directory: the pressure
+    averaged over the frames of the last :data:`WINDOW`, positions and density of the
+    last frame (the final state), its kinetic energy from the last row of diagnostics."""
+    run_dir = Path(run_dir)
+    sc, info = scene_of(run_dir), run_info(run_dir)
+    t_end = sc.solver.t_end
+    window = list(frames(run_dir, t_min=t_end - WINDOW))
+    samples = [f.fields["pressure"][by_id(f)].astype(float) for f in window]
+    last = window[-1]
+    order = by_id(last)
+    fluid = (last.phase == 0)[order]
+    p = np.mean(samples, axis=0)[fluid]  # time-averaged over the last WINDOW
+    x = last.points[order][fluid][:, :sc.dim].astype(float)
+    rho = last.fields["density"][order][fluid].astype(float)
+    spacing, h = sc.spacing, sc.support
     H = surface_height(x, spacing)
     z = x[:, -1]
-    below = z < H - sim.k.h
+    below = z < H - h
     rho0 = sc.material.rest_density
     ref = rho0 * G * (H - z)
     err = float(np.sqrt(np.sum((p[below] - ref[below]) ** 2) / np.sum(ref[below] ** 2)))
-    h = sim.k.h
     walls_hi = np.asarray(sc.domain.hi[:-1]) - h  # side walls, per horizontal axis
     inner = below & (z > h) & np.all((x[:, :-1] > h) & (x[:, :-1] < walls_hi), axis=1)
     err_inner = (float(np.sqrt(np.sum((p[inner] - ref[inner]) ** 2) / np.sum(ref[inner] ** 2)))
                  if inner.any() else float("nan"))  # none in a tank under 2 h wide (--quick)
     slope = float(-np.polyfit(z[below], p[below], 1)[0] / (rho0 * G))
-    mass = float(P["m"][order][fluid].sum())
-    return {"dim": dim, "walls": walls, "eos": eos, "form": form, "kernel": kernel,
-            "ratio": ratio, "spacing": spacing, "width": width, "wall_pressure": wall_pressure,
+    mass = float(last.fields["mass"][order][fluid].sum())
+    kinetic = float(steps_table(run_dir)["kinetic"][-1])
+    return {"dim": sc.dim, "walls": sc.walls.model, "eos": sc.material.eos,
+            "form": sc.solver.pressure_force, "kernel": sc.solver.kernel,
+            "ratio": sc.solver.support_ratio, "spacing": spacing,
+            "width": sc.domain.hi[0] - sc.domain.lo[0], "wall_pressure": sc.walls.pressure,
             "H": H, "l2_error": err,
             "l2_error_interior": err_inner, "slope_over_rho0_g": slope,
             "density_variation": float((rho[below].max() - rho[below].min()) / rho0),
             "mean_density_error": float(np.mean(np.abs(rho[below] / rho0 - 1))),
-            "ke_over_mgH": sim.kinetic_energy() / (mass * G * H),
-            "particles": int(fluid.sum()), "steps": sim.step_count, "wall_s": clock.seconds,
-            "z": z.tolist(), "p": p.tolist(), "p_ref_slope": rho0 * G}
+            "ke_over_mgH": kinetic / (mass * G * H), "samples": len(samples),
+            "particles": int(fluid.sum()), "steps": info["steps"], "wall_s": info["wall_s"],
+            "run_dir": str(run_dir), "z": z.tolist(), "p": p.tolist(), "p_ref_slope": rho0 * G}
 
 
-def run(out, quick: bool) -> tuple[list, dict]:
-    """Every combination in 2D (and the target in 3D); checks on the target."""
+def runs(quick: bool) -> list[tuple[str, dict]]:
+    """(run directory name, ``scene()`` keywords) of every run of the case, in order: every
+    combination in 2D (two in --quick), the paper's preset, the target by spacing in 2D and
+    3D, the target at the other support radius."""
     spacing2, spacing3 = (0.1, 0.1) if quick else (0.05, 0.05)
-    t_end = 1.5 if quick else 3.0
     # the target again, finer (the finest is the checked run)
     finer = {2: [] if quick else [0.025, 0.0125], 3: [] if quick else [0.025]}
-    runs = []
+    out = []
     combos = itertools.product(("clamp", "particles"), ("linear", "tait"),
                                ("paper", "consistent"))
     if quick:
         combos = [TARGET, ("clamp", "linear", "consistent")]
     for walls, eos, form in combos:
-        runs.append(settle(2, walls, eos, form, "cubic_spline", RATIO[2], spacing2, t_end))
+        out.append((f"2d_{walls}_{eos}_{form}", {
+            "dim": 2, "walls": walls, "eos": eos, "form": form, "ratio": RATIO[2],
+            "spacing": spacing2, "width": 1.0, "wall_pressure": "mirror"}))
     if not quick:
-        runs.append(settle(2, "clamp", "linear", "paper", "muller", 1.5, spacing2, t_end))
-
-    def target(dim, ratio, spacing, t):
-        return settle(dim, *TARGET, "cubic_spline", ratio, spacing, t, WIDTH[dim],
-                      WALL_PRESSURE)
-
-    for spacing in [spacing2] + finer[2]:
-        runs.append(target(2, RATIO[2], spacing, t_end))
-    for spacing in [spacing3] + finer[3]:
-        runs.append(target(3, RATIO[3], spacing, 1.0 if quick else 3.0))
+        out.append(("2d_paper_preset", {
+            "dim": 2, "walls": "clamp", "eos": "linear", "form": "paper", "kernel": "muller",
+            "ratio": 1.5, "spacing": spacing2, "width": 1.0, "wall_pressure": "mirror"}))
+    for dim, spacings in ((2, [spacing2] + finer[2]), (3, [spacing3] + finer[3])):
+        for spacing in spacings:
+            out.append((f"{dim}d_target_{spacing:g}", {"dim": dim, "spacing": spacing}))
     if not quick:  # the other support radius, for comparison (not checked)
-        runs.append(target(2, OTHER_RATIO[2], spacing2, t_end))
-        runs.append(target(3, OTHER_RATIO[3], spacing3, t_end))
+        for dim, spacing in ((2, spacing2), (3, spacing3)):
+            out.append((f"{dim}d_target_{spacing:g}_h{OTHER_RATIO[dim]:g}", {
+                "dim": dim, "spacing": spacing, "ratio": OTHER_RATIO[dim]}))
+    return out
+
+
+def run(out, quick: bool) -> tuple[list, dict]:
+    """Every run of :func:`runs` through a run directory under ``out/runs/hydrostatic``,
+    then :func:`measure` on what they hold."""
+    return run_all(sys.modules[__name__], out, quick)
+
+
+def measure(run_dir: Path, quick: bool) -> tuple[list, dict]:
+    """The checks on the target and the series to plot, from the case's folder of run
+    directories (one per entry of :func:`runs`, each read by :func:`measure_run`)."""
+    spacing2, spacing3 = (0.1, 0.1) if quick else (0.05, 0.05)
+    finer = {2: [] if quick else [0.025, 0.0125], 3: [] if quick else [0.025]}
+    runs_ = [measure_run(Path(run_dir) / name) for name, _ in runs(quick)]
     checks = []
     checked = {2: min(finer[2] + [spacing2]), 3: min(finer[3] + [spacing3])}
 
@@ -146,19 +198,20 @@ def run(out, quick: bool) -> tuple[list, dict]:
         return ((q["walls"], q["eos"], q["form"]) == TARGET and q["kernel"] == "cubic_spline"
                 and q["wall_pressure"] == WALL_PRESSURE)
 
-    for r in runs:
+    for r in runs_:
         if is_target(r) and r["ratio"] == RATIO[r["dim"]] and r["spacing"] == checked[r["dim"]]:
             params = {k: r[k] for k in ("dim", "spacing", "ratio", "width", "wall_pressure",
                                         "particles", "steps", "wall_s")}
 
             def trend(ratio, dim=r["dim"]):
-                return ", ".join(f"{q['spacing']:g} m: {q['l2_error']:.4f}" for q in runs
+                return ", ".join(f"{q['spacing']:g} m: {q['l2_error']:.4f}" for q in runs_
                                  if q["dim"] == dim and is_target(q) and q["ratio"] == ratio)
             ratio, other = RATIO[r["dim"]], OTHER_RATIO[r["dim"]]
             compare = trend(other)
             checks.append(at_most(NAME, f"{r['dim']}D particles+tait+consistent: L2 pressure "
                                   "error", r["l2_error"], 0.03, params=params,
-                                  note=f"per particle, time-averaged, cubic spline at h = "
+                                  note=f"per particle, time-averaged over {r['samples']} "
+                                  f"frames, cubic spline at h = "
                                   f"{ratio:g} l, {r['wall_pressure']} wall pressure, "
                                   f"{r['width']:g} m tank; by spacing: {trend(ratio)}"
                                   + (f" (at h = {other:g} l: {compare})" if compare else "")
@@ -166,7 +219,7 @@ def run(out, quick: bool) -> tuple[list, dict]:
                                   f"fitted dp/dz = {r['slope_over_rho0_g']:.4f} rho0 g"))
             checks.append(at_most(NAME, f"{r['dim']}D particles+tait+consistent: KE / (m g H)",
                                   r["ke_over_mgH"], 1e-4, params=params))
-    return checks, {"runs": runs, "particles": sum(r["particles"] for r in runs)}
+    return checks, {"runs": runs_, "particles": sum(r["particles"] for r in runs_)}
 
 
 def plot(series: dict, path) -> None:

@@ -88,17 +88,28 @@ Runs that diverge (a particle passes the sound speed) are kept up to the
 last good sample and flagged. ``--quick``: 1 layer at k = 2e6 only, ``off``
 and ``body_fluid``, ramp 8 s, to 16 s; it checks both targets and that
 ``body_fluid`` leaks no more than ``off``.
+
+Each run (:func:`runs`; its scene :func:`scene`) goes through
+``telesph.runner.Run`` into ``DIR/runs/penetration/NAME`` and is measured from
+that run directory alone (:func:`measure_run`): a sample is a frame, written
+every SAMPLE = 0.5 s of simulated time (phase and id; the first step at or past
+each multiple of 0.5 s, where until then a sample came 0.5 s after the last
+one); the bottom layer and the in-layer springs come from the first frame (the
+body as built) and the body spacing from scene.toml; a run that diverged
+(run.json status) keeps its frames up to the divergence.
 """
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
-from telesph import Simulation, scenefile
+from telesph import scenefile
 from telesph.metrics import leaked_below_sheet
-from telesph.stages import Divergence
 
-from .common import Timer, at_most
+from .common import at_most
+from .runs import Frame, by_id, execute, frames, params_of, run_info, scene_of, set_items
 
 NAME = "penetration"
 SCENE = "membrane_2d"
@@ -129,43 +140,59 @@ def label(s: dict) -> str:
     return f"{s['layers']}L lb={s['spacing']:.3g} k={s['k']:.2g}"
 
 
-def make_scene(s: dict, variant: str, ramp: float, t_end: float):
-    """The membrane scene for one setting and variant (``--set``-style overrides)."""
+def scene(quick: bool, layers: int | None = None, spacing: float | None = None,
+          k: float | None = None, variant: str = "body_fluid", group: str | None = None,
+          sets=None):
+    """The membrane scene of one setting (``layers``, body spacing ``spacing`` m, spring
+    coefficient ``k`` N/m; by default the mode's first setting) and variant (a key of
+    :data:`VARIANTS`), as ``--set`` overrides of the shipped scene, with a frame (phase,
+    id) every :data:`SAMPLE` s. ``group`` only labels the setting. ``sets``: more scene
+    keys (``{"solver.cfl": 0.3}``), as ``--set`` gives them.
+    """
+    first = dict(zip(("group", "layers", "spacing", "k"),
+                     (QUICK_SETTINGS if quick else SETTINGS)[0], strict=True))
+    layers, spacing, k = (first["layers"] if layers is None else layers,
+                          first["spacing"] if spacing is None else spacing,
+                          first["k"] if k is None else k)
+    ramp, t_end = (8.0, 16.0) if quick else (20.0, 40.0)
     ldens, body_pressure, density = VARIANTS[variant]
-    sets = ["solver.threads=1", f"domain.lo=[0.0, {FLOOR}]", f"gravity_ramp={ramp}",
-            f"solver.t_end={t_end}", f"body[0].k={s['k']!r}", f"body[0].layers={s['layers']}",
-            f"body[0].spacing={s['spacing']!r}", f'body[0].ldens="{ldens}"',
-            f"body[0].body_pressure={str(body_pressure).lower()}", f'solver.density="{density}"']
-    return scenefile.load(SCENE, sets)
+    keys = ["solver.threads=1", f"domain.lo=[0.0, {FLOOR}]", f"gravity_ramp={ramp}",
+            f"solver.t_end={t_end}", f"body[0].k={k!r}", f"body[0].layers={layers}",
+            f"body[0].spacing={spacing!r}", f'body[0].ldens="{ldens}"',
+            f"body[0].body_pressure={str(body_pressure).lower()}", f'solver.density="{density}"',
+            f"output.frame_interval={SAMPLE}", 'output.fields=["phase", "id"]']
+    return scenefile.load(SCENE, keys + set_items(sets))
 
 
-def geometry(sim: Simulation) -> dict:
-    """Bottom-layer pids in x order, its rest arc length (m), and the in-layer springs."""
-    P, B = sim.particles, sim.bodies
-    pid, phase = P["pid"], P["phase"]
-    x0 = P.x[:, :2].astype(float)
+def geometry(first: Frame, spacing: float) -> dict:
+    """Bottom-layer ids in x order, its rest arc length (m), and the in-layer springs
+    (nearest neighbours at the body spacing ``spacing`` m in one layer, as built: the
+    first frame of a run)."""
+    from scipy.spatial import cKDTree
+
+    order = by_id(first)
+    pid, phase = first.fields["id"][order], first.phase[order]
+    x0 = first.points[order][:, :2].astype(float)
     body = phase > 0
-    y0 = np.full(int(pid.max()) + 1, np.nan)
-    y0[pid] = x0[:, 1]
-    bottom = body & np.isclose(x0[:, 1], x0[body, 1].min())
-    order = np.argsort(x0[bottom, 0])
-    rest_arc = float(np.linalg.norm(np.diff(x0[bottom][order], axis=0), axis=1).sum())
-    owner = np.repeat(np.arange(len(B.spr_start) - 1), np.diff(B.spr_start))
-    other = B.spr_other
-    spacing = float(B.diameter[1])
-    inlayer = ((owner < other) & np.isclose(B.spr_r0, spacing, rtol=1e-6)
-               & np.isclose(y0[owner], y0[other]))
-    return {"bottom": pid[bottom][order], "rest_arc": rest_arc, "a": owner[inlayer],
-            "b": other[inlayer], "r0": B.spr_r0[inlayer]}
+    xb, pb = x0[body], pid[body]
+    bottom = body & np.isclose(x0[:, 1], xb[:, 1].min())
+    along = np.argsort(x0[bottom, 0])
+    rest_arc = float(np.linalg.norm(np.diff(x0[bottom][along], axis=0), axis=1).sum())
+    pairs = cKDTree(xb).query_pairs(spacing * (1.0 + 2e-6) + 1e-8, output_type="ndarray")
+    r0 = np.linalg.norm(xb[pairs[:, 0]] - xb[pairs[:, 1]], axis=1)
+    inlayer = (np.isclose(r0, spacing, rtol=1e-6)
+               & np.isclose(xb[pairs[:, 0], 1], xb[pairs[:, 1], 1]))
+    return {"bottom": pid[bottom][along], "rest_arc": rest_arc, "a": pb[pairs[inlayer, 0]],
+            "b": pb[pairs[inlayer, 1]], "r0": r0[inlayer]}
 
 
-def measure(sim: Simulation, geo: dict) -> tuple[int, int, int, float, float, float]:
-    """Leaked counts (margins MARGIN, 0, 2 l), mean and local stretch, lowest body y (m)."""
-    P = sim.particles
-    pid, phase = P["pid"], P["phase"]
+def sample(frame: Frame, geo: dict) -> tuple[int, int, int, float, float, float]:
+    """Leaked counts (margins MARGIN, 0, 2 l), mean and local stretch, lowest body y (m)
+    of one frame."""
+    pid, phase = frame.fields["id"], frame.phase
     row = np.full(int(pid.max()) + 1, -1)
-    row[pid] = np.arange(P.n)
-    x = P.x[:, :2].astype(float)
+    row[pid] = np.arange(len(pid))
+    x = frame.points[:, :2].astype(float)
     xf, xb = x[phase == 0], x[phase > 0]
     counts = [int(leaked_below_sheet(xf, xb, L_FLUID, m).sum())
               for m in (MARGIN, 0.0, 2.0 * L_FLUID)]
@@ -175,31 +202,27 @@ def measure(sim: Simulation, geo: dict) -> tuple[int, int, int, float, float, fl
     return (*counts, arc, float(np.max(r / geo["r0"])), float(xb[:, 1].min()))
 
 
-def simulate(s: dict, variant: str, ramp: float, t_end: float) -> dict:
-    """One run, sampled every SAMPLE s; returns its series and summary (SI units)."""
-    sim = Simulation(make_scene(s, variant, ramp, t_end))
-    geo = geometry(sim)
-    n_fluid = int(np.count_nonzero(sim.particles["phase"] == 0))
+def measure_run(run_dir: Path) -> dict:
+    """One run's series (a sample per frame, every SAMPLE s) and summary (SI units), from
+    its run directory; a run that diverged ends at its last frame before that."""
+    run_dir = Path(run_dir)
+    info, rec, sc = run_info(run_dir), params_of(run_dir), scene_of(run_dir)
+    s = {k: rec["params"][k] for k in ("group", "layers", "spacing", "k")}
     cols = {k: [] for k in ("t", "leaked", "leaked_m0", "leaked_m2", "stretch",
                             "local_stretch", "body_ymin")}
-    diverged = None
-
-    def record():
-        vals = measure(sim, geo)
-        for key, v in zip(cols, (sim.t, *vals), strict=True):
+    geo, n_fluid = None, 0
+    for frame in frames(run_dir):
+        if geo is None:
+            geo = geometry(frame, sc.body[0].spacing)
+            n_fluid = int(np.count_nonzero(frame.phase == 0))
+        for key, v in zip(cols, (frame.t, *sample(frame, geo)), strict=True):
             cols[key].append(v)
-
-    with Timer() as clock:
-        record()
-        while sim.t < t_end - 1e-9:
-            try:
-                sim.run(t_end=min(sim.t + SAMPLE, t_end))
-            except Divergence as err:
-                diverged = {"t": sim.t, "message": str(err).splitlines()[0]}
-                break
-            record()
-    out = {**s, "variant": variant, "n_fluid": n_fluid, "wall_s": clock.seconds,
-           "steps": sim.step_count, "diverged": diverged, "design": L_FLUID / s["spacing"],
+    diverged = None
+    if info["status"] == "diverged":
+        diverged = {"t": info["t"], "message": str(info["error"]).splitlines()[0]}
+    out = {**s, "variant": rec["params"]["variant"], "n_fluid": n_fluid,
+           "wall_s": info["wall_s"], "steps": info["steps"], "diverged": diverged,
+           "design": L_FLUID / s["spacing"], "run_dir": str(run_dir),
            **{k: np.asarray(v) for k, v in cols.items()}}
     out.update(summarise(out))
     return out
@@ -258,16 +281,48 @@ def misses(rows: list[dict]) -> int:
                for r in rows)
 
 
+def settings_of(quick: bool) -> list[dict]:
+    """The settings (group, layers, spacing, k) of the mode."""
+    return [dict(zip(("group", "layers", "spacing", "k"), s, strict=True))
+            for s in (QUICK_SETTINGS if quick else SETTINGS)]
+
+
+def variant_names(quick: bool) -> tuple[str, ...]:
+    """The variants of the mode."""
+    return ("off", "body_fluid") if quick else tuple(VARIANTS)
+
+
+def dir_name(s: dict, variant: str) -> str:
+    """The run directory name of a setting and variant."""
+    return f"{s['layers']}L_lb{s['spacing']:.3g}_k{s['k']:.2g}_{variant}"
+
+
+def runs(quick: bool) -> list[tuple[str, dict]]:
+    """(run directory name, ``scene()`` keywords) of every run: each setting, each
+    variant."""
+    return [(dir_name(s, v), {**s, "variant": v}) for s in settings_of(quick)
+            for v in variant_names(quick)]
+
+
 def run(out, quick: bool) -> tuple[list, dict]:
-    """Every setting and variant; checks on the better L^dens variant."""
+    """Every run of :func:`runs` through a run directory under ``out/runs/penetration``
+    (a run that diverges is kept, up to its last frame), then :func:`measure`."""
+    root = Path(out) / "runs" / NAME
+    for name, params in runs(quick):
+        execute(scene(quick, **params), root / name, case=NAME, params=params, require=False)
+    return measure(root, quick)
+
+
+def measure(run_dir: Path, quick: bool) -> tuple[list, dict]:
+    """Every setting and variant from the case's folder of run directories (one per entry
+    of :func:`runs`); checks on the better L^dens variant."""
     ramp, t_end = (8.0, 16.0) if quick else (20.0, 40.0)
-    names = ("off", "body_fluid") if quick else tuple(VARIANTS)
-    settings = [dict(zip(("group", "layers", "spacing", "k"), s, strict=True))
-                for s in (QUICK_SETTINGS if quick else SETTINGS)]
+    names = variant_names(quick)
+    settings = settings_of(quick)
     runs = {}
     for s in settings:
         for v in names:
-            runs[(label(s), v)] = simulate(s, v, ramp, t_end)
+            runs[(label(s), v)] = measure_run(Path(run_dir) / dir_name(s, v))
     cands = [v for v in CANDIDATES if v in names]
     table = {v: targets(runs, settings, v) for v in cands}
     better = min(cands, key=lambda v: (misses(table[v]),

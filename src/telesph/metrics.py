@@ -62,3 +62,16 @@ def leaked_below_sheet(x_fluid: np.ndarray, x_body: np.ndarray, bin_width: float
     below = env[tuple(idx.T)] - margin
     with np.errstate(invalid="ignore"):
         return np.asarray(x_fluid[:, -1] < below)
+
+
+def clustered_front(x: np.ndarray, radius: float, neighbours: int = 3) -> float:
+    """The largest x[:, 0] among points ``x`` (n, dim) with at least ``neighbours`` others
+    within ``radius``: the furthest particle that is part of the fluid, not a droplet
+    ahead of it (the largest x[:, 0] if none has).
+    """
+    from scipy.spatial import cKDTree
+
+    x = np.asarray(x, dtype=float)
+    counts = cKDTree(x).query_ball_point(x, radius, return_length=True) - 1
+    keep = counts >= neighbours
+    return float(x[keep, 0].max()) if keep.any() else float(x[:, 0].max())

@@ -1,30 +1,23 @@
 """Frames as VTK unstructured grids (meshio) and a ParaView time-series index (.pvd).
 
-Every file is written to a temporary name in the same folder and renamed, so
-a crash never leaves a half-written frame.
+Every file is written to a temporary name in the same folder and renamed
+(:func:`telesph.provenance.atomic_write`, re-exported here), so a crash never
+leaves a half-written frame.
 """
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import meshio
 import numpy as np
 
 from .particles import PHASE_WALL, Particles
+from .provenance import atomic_write  # runner and sweep import it from here too
 
-
-def atomic_write(path: Path, write) -> None:
-    """Call ``write(tmp_path)`` then rename the temporary file onto ``path``."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}{path.suffix}")
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+# output.fields: the point fields a frame can carry (see _fields)
+FRAME_FIELDS = ("velocity", "density", "pressure", "rest_density", "phase", "id", "acceleration",
+                "mass", "ldens")
 
 
 def _vector(P: Particles, name: str, keep: np.ndarray) -> np.ndarray:

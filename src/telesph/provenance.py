@@ -1,11 +1,23 @@
-"""Where a result came from: package versions, git commit, machine, time."""
+"""Where a result came from (package versions, git commit, machine, time) and how it is written.
+
+The one implementation of both for the package and the studies
+(``validation/``, ``benchmarks/``, ``paper_figures/``): :func:`record` is the
+provenance block every results file starts with, :func:`atomic_path` /
+:func:`atomic_write` write any file under a temporary name in the same
+folder and ``os.replace`` it onto the target, and :func:`write_json` writes
+JSON that way.
+"""
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
+import json
 import os
 import platform
 import subprocess
+import tempfile
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 PACKAGE_DIR = Path(__file__).resolve().parent
@@ -77,3 +89,83 @@ def utc_now() -> str:
     """The current UTC time, ISO 8601 to the second."""
     now = _dt.datetime.now(_dt.UTC).replace(microsecond=0)
     return now.isoformat().replace("+00:00", "Z")
+
+
+def record(root: Path = PACKAGE_DIR) -> dict:
+    """The provenance block of a results file: commit, machine, versions, UTC time.
+
+    ``commit`` is :func:`git_commit` of the checkout holding ``root`` (by
+    default the package's; ``-dirty`` when tracked code changed, None outside
+    a checkout), ``machine`` :func:`machine_info`, ``versions``
+    :func:`versions` and ``created_utc`` :func:`utc_now`.
+    """
+    return {"commit": git_commit(root), "machine": machine_info(), "versions": versions(),
+            "created_utc": utc_now()}
+
+
+def _read_umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+# read once: os.umask can only be read by setting it, which would race with other threads
+_UMASK = _read_umask()
+
+
+@contextlib.contextmanager
+def atomic_path(path: Path) -> Iterator[Path]:
+    """Yield a temporary path next to ``path``; on success move it onto ``path``.
+
+    The temporary file sits in the same folder (created if missing), so
+    ``os.replace`` is atomic: a reader sees the old file or the complete new
+    one, never a partial one. Its name ends in ``path``'s suffix, for writers
+    that go by it. On an exception the temporary file is removed and
+    ``path`` is left as it was.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=f".tmp{path.suffix}",
+                               dir=path.parent)
+    os.close(fd)
+    try:
+        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the usual mode
+        yield Path(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def atomic_write(path: Path, write: Callable[[Path], object]) -> None:
+    """Call ``write(tmp_path)``, then move the temporary file onto ``path`` (see atomic_path)."""
+    with atomic_path(path) as tmp:
+        write(tmp)
+
+
+def _json_default(obj):
+    """numpy scalars and arrays (anything with ``tolist``) as plain JSON values, paths as
+    strings, other numbers (``__float__``) as floats."""
+    if hasattr(obj, "tolist"):
+        return obj.tolist()
+    if isinstance(obj, Path):
+        return str(obj)
+    if hasattr(obj, "__float__"):
+        return float(obj)
+    raise TypeError(f"{type(obj).__name__} is not JSON serialisable")
+
+
+def write_json(path: Path, data) -> Path:
+    """Write ``data`` as JSON (indent 2, a final newline) to ``path`` atomically; returns ``path``.
+
+    numpy scalars and arrays are written as numbers and lists. The file is
+    flushed to disk before it replaces ``path``.
+    """
+    text = json.dumps(data, indent=2, default=_json_default) + "\n"
+    with atomic_path(path) as tmp:
+        with open(tmp, "w", encoding="utf-8") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+    return Path(path)

@@ -16,6 +16,7 @@ from .actuation import SCHEDULES, UNITS
 from .bodies import DAMPER_RATES, LDENS_EFFECT, SPRING_RADIUS_OF
 from .fluid import DENSITY_MODES, EOS_MODES, MASS_RULES, PRESSURE_FORMS
 from .kernels import FAMILIES
+from .output import FRAME_FIELDS
 from .particles import PRECISIONS
 from .shapes import BODY_SHAPES, PIN_MODES
 from .walls import WALL_MODELS, WALL_PRESSURES, WALL_VOLUMES
@@ -241,10 +242,6 @@ class Tap:
     radius: float = key(unit="m", doc="nozzle radius", lo=0.0, lo_open=True)
     end: float = key(unit="s", doc="window end", lo=0.0)
     start: float = key(0.0, "s", "window start", lo=0.0)
-
-
-FRAME_FIELDS = ("velocity", "density", "pressure", "rest_density", "phase", "id", "acceleration",
-                "mass", "ldens")
 
 
 @dataclass

@@ -1,11 +1,12 @@
 """One pySPlisHSPlasH (WCSPH) throughput measurement in a fresh process.
 
     LD_PRELOAD=.../libGLdispatch.so.0 OMP_NUM_THREADS=N \\
-        python -m benchmarks._splash_worker '{"spacing": 0.01, "width": 0.29, ...}'
+        python -m refcodes.splash '{"spacing": 0.01, "width": 0.29, ...}'
 
-Started by :mod:`benchmarks.throughput`, which sets ``LD_PRELOAD`` (without
-it the import segfaults: the wheel's bundled GL libraries clash with the
-system's) and ``OMP_NUM_THREADS``. The JSON argument gives ``spacing``,
+Started by :mod:`benchmarks.throughput` (through :func:`refcodes.workers.run_worker`),
+which sets ``LD_PRELOAD`` (without it the import segfaults: the wheel's
+bundled GL libraries clash with the system's; :func:`refcodes.workers.splash_env`)
+and ``OMP_NUM_THREADS``. The JSON argument gives ``spacing``,
 ``width``, ``tank`` (m) of telesph's ``scenes.dam_break(dim=3)``, ``dt`` (s,
 fixed), ``steps`` (timed), ``warmup_steps`` (stepped before the timing
 starts), ``sound_speed`` (m/s), ``viscosity`` (m^2/s, kinematic) and
@@ -57,7 +58,7 @@ import sys
 import tempfile
 import time
 
-from benchmarks._throughput_worker import neighbour_counts, package_version, peak_rss_bytes
+from refcodes.common import neighbour_counts, package_version, peak_rss_bytes
 
 WALL_GAP = 1.1  # boundary particles to the nearest fluid site, in spacings l (see above)
 GAMMA = 1.0  # EOS exponent: 1 makes it telesph's linear p = c^2 (rho - rho0), clamped at 0

@@ -1,8 +1,9 @@
 """PySPH's own 2D dam break, its surge front Z(T) in a fresh process.
 
-    OMP_NUM_THREADS=1 python -m validation._pysph_dam_break '{"dx": 0.05, "t_end": 0.72}'
+    OMP_NUM_THREADS=1 python -m refcodes.pysph_dam_break_2d '{"dx": 0.05, "t_end": 0.72}'
 
-Started by :mod:`validation.dam_break` (through :func:`benchmarks.throughput.run_worker`).
+Started by :mod:`validation.dam_break` and :mod:`validation._dam_break_sensitivity`
+(through :func:`refcodes.workers.run_worker`).
 Runs PySPH's example ``pysph.examples.dam_break_2d`` (its default scheme, in
 its own geometry: a column 1 x 2 m, ``int(1 / dx) + 1`` x ``int(2 / dx) + 1``
 particles at ``dx (i + 1)`` from the inner layer of a 4 x 4 m tank of four
@@ -30,7 +31,8 @@ reported both ways (``x_front_m`` is the furthest particle, m):
 
 ``x_front_clustered_m`` is the furthest particle with at least ``neighbours``
 (default 3) other fluid particles within the support radius 2 h (an
-isolated droplet ahead of the front does not count).
+isolated droplet ahead of the front does not count;
+:func:`telesph.metrics.clustered_front`, as for telesph's front).
 
 Prints one JSON object on the last line of stdout.
 """
@@ -45,30 +47,18 @@ import sys
 import tempfile
 import time
 
-from benchmarks._throughput_worker import package_version, worker_main
+from refcodes.common import package_version, worker_main
 
 G = 9.81
 RHO0 = 1000.0  # the example's rest density, kg/m^3
-
-
-def clustered_front(x, radius: float, neighbours: int = 3) -> float:
-    """The largest x[:, 0] among points ``x`` (n, 2) with at least ``neighbours`` others
-    within ``radius``: the furthest particle that is part of the fluid, not a droplet
-    ahead of it (the largest x[:, 0] if none has).
-    """
-    import numpy as np
-    from scipy.spatial import cKDTree
-
-    x = np.asarray(x, dtype=float)
-    counts = cKDTree(x).query_ball_point(x, radius, return_length=True) - 1
-    keep = counts >= neighbours
-    return float(x[keep, 0].max()) if keep.any() else float(x[:, 0].max())
 
 
 def front_app(every: int, neighbours: int):
     """The example's application, recording the front every ``every`` steps."""
     import numpy as np
     from pysph.examples.dam_break_2d import DamBreak2D
+
+    from telesph.metrics import clustered_front
 
     class Front(DamBreak2D):
         t: list[float]
@@ -175,7 +165,7 @@ def measure(cfg: dict) -> dict:
 
 
 def main(argv: list[str]) -> int:
-    """The worker's entry point (see :func:`benchmarks._throughput_worker.worker_main`)."""
+    """The worker's entry point (see :func:`refcodes.common.worker_main`)."""
     return worker_main(measure, argv, __doc__)
 
 

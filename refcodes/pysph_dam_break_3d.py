@@ -1,11 +1,11 @@
 """One PySPH (WCSPH scheme) throughput measurement in a fresh process.
 
-    OMP_NUM_THREADS=N python -m benchmarks._pysph_worker '{"target_fluid": 48778, ...}'
+    OMP_NUM_THREADS=N python -m refcodes.pysph_dam_break_3d '{"target_fluid": 48778, ...}'
 
-Started by :mod:`benchmarks.throughput`. Runs PySPH's own example
-``pysph.examples.dam_break_3d`` (the SPHERIC / Kleefsman et al. 3D dam break:
-a 3.22 x 1 x 1 m tank, a 1.228 x 1 x 0.55 m column and an obstacle; its
-geometry, not telesph's) through the Application API with the options
+Started by :mod:`benchmarks.throughput` (through :func:`refcodes.workers.run_worker`).
+Runs PySPH's own example ``pysph.examples.dam_break_3d`` (the SPHERIC / Kleefsman et
+al. 3D dam break: a 3.22 x 1 x 1 m tank, a 1.228 x 1 x 0.55 m column and an
+obstacle; its geometry, not telesph's) through the Application API with the options
 ``--dx DX --hdx HDX --openmp --timestep DT --no-adaptive-timestep --n-damp 0
 --max-steps N --disable-output -q``. The JSON argument gives
 ``target_fluid`` (fluid count to match), ``dx`` (m, optional: when missing
@@ -39,12 +39,7 @@ import sys
 import tempfile
 import time
 
-from benchmarks._throughput_worker import (
-    neighbour_counts,
-    package_version,
-    peak_rss_bytes,
-    worker_main,
-)
+from refcodes.common import neighbour_counts, package_version, peak_rss_bytes, worker_main
 
 FLUID_VOLUME_M3 = 1.228 * 1.0 * 0.55  # dam_break_3d's column
 
@@ -207,7 +202,7 @@ def measure(cfg: dict) -> dict:
 
 
 def main(argv: list[str]) -> int:
-    """The PySPH worker's entry point (see :func:`benchmarks._throughput_worker.worker_main`)."""
+    """The PySPH worker's entry point (see :func:`refcodes.common.worker_main`)."""
     return worker_main(measure, argv, __doc__)
 
 

@@ -1,0 +1,162 @@
+"""What the validation cases share for their runs: a case's scene with ``--set`` keys, one run
+through :class:`telesph.runner.Run` into its run directory, and its frames read back.
+
+A case builds the scene of each of its runs (``scene(quick, **params)``), runs it here into a
+run directory (``scene.toml``, ``run.json``, ``diagnostics.csv``, ``frames/*.vtu``) and
+measures it from that directory only (``measure``), so what a check reports is what the
+run's frames show when they are opened in ParaView.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+import re
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from telesph import Scene, scenefile
+from telesph.rundir import Frame, diagnostics, run_info
+from telesph.runner import Run, RunResult
+
+__all__ = ["Frame", "diagnostics", "run_info", "with_sets", "set_items", "execute", "frames",
+           "frame_times", "particle_count", "run_all", "scene_of", "params_of", "steps_table",
+           "by_id"]
+
+
+def toml_value(value) -> str:
+    """``value`` as the text of a ``--set KEY=VALUE`` (TOML: strings quoted, arrays)."""
+    if isinstance(value, bool | np.bool_):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, Sequence | np.ndarray):
+        return "[" + ", ".join(toml_value(v) for v in value) + "]"
+    if isinstance(value, numbers.Integral):
+        return str(int(value))
+    return repr(float(value))
+
+
+def set_items(sets: Mapping | Sequence[str] | None) -> list[str]:
+    """``KEY=VALUE`` strings of ``sets``: a dict of dotted keys (``{"solver.cfl": 0.3}``) or
+    already a sequence of ``KEY=VALUE`` strings."""
+    if not sets:
+        return []
+    if isinstance(sets, Mapping):
+        return [f"{key}={toml_value(value)}" for key, value in sets.items()]
+    return [str(item) for item in sets]
+
+
+def with_sets(scene: Scene, sets: Mapping | Sequence[str] | None = None,
+              source: str | None = None) -> Scene:
+    """``scene`` with ``sets`` applied as ``--set`` applies them, validated as a file is.
+
+    Every case's ``scene()`` ends here, with or without keys, so the scene of a run is one
+    a scene file could hold (``telesph.scenefile.apply_set`` then ``validate``).
+    """
+    raw = scenefile.to_dict(scene, resolve=False)
+    for item in set_items(sets):
+        scenefile.apply_set(raw, item, source)
+    return scenefile.validate(raw, source)
+
+
+def execute(scene: Scene, out: Path, *, case: str, params: dict | None = None,
+            prepare: Callable | None = None, steps: int | None = None,
+            info: dict | None = None, require: bool = True,
+            after: Callable | None = None) -> RunResult:
+    """Run ``scene`` into the run directory ``out`` (replaced) through :class:`Run`.
+
+    ``params`` (the keyword arguments the case's ``scene()`` took) and ``info`` go into
+    run.json under ``validation``, so ``measure`` reads them back from the directory.
+    ``prepare(sim)`` changes the built state before the first step (the damped spring's
+    initial stretch, which a scene cannot hold: its springs are at rest as built); what
+    it set belongs in ``info``. ``steps`` ends the run after that many steps. ``after(sim)``
+    is called with the run's simulation as it ended, for what a run directory does not
+    record (the time-step limits of its last step). Raises RuntimeError when ``require``
+    and the run did not complete.
+    """
+    extra = {"validation": {"case": case, "params": dict(params or {}), **(info or {})}}
+    run = Run(scene, Path(out), source=f"validation.{case}", steps=steps, overwrite=True,
+              quiet=True, extra_info=extra)
+    if prepare is not None:
+        try:
+            prepare(run.sim)
+        except BaseException:
+            run.lock.release()
+            raise
+    result = run.execute()
+    if after is not None:
+        after(run.sim)
+    if require and result.status != "completed":
+        raise RuntimeError(f"validation.{case}: run {result.status} ({result.error}); see "
+                           f"{out}")
+    return result
+
+
+def run_all(case, out: Path, quick: bool):
+    """Every run of a case module (its ``runs(quick)``: name and ``scene`` keywords) into
+    ``out/runs/NAME/RUN`` through :func:`execute`, then the case's ``measure`` of them."""
+    root = Path(out) / "runs" / case.NAME
+    for name, params in case.runs(quick):
+        execute(case.scene(quick, **params), root / name, case=case.NAME, params=params)
+    return case.measure(root, quick)
+
+
+# -- reading a run directory back ---------------------------------------------
+
+def frame_times(run_dir: Path) -> list[tuple[float, str]]:
+    """(time in s, file relative to the run directory) of every frame, in time order."""
+    pvds = sorted(Path(run_dir).glob("*.pvd"))
+    if not pvds:
+        return []
+    return [(float(t), name) for t, name in
+            re.findall(r'timestep="([^"]+)"[^>]*file="([^"]+)"', pvds[0].read_text())]
+
+
+def frames(run_dir: Path, t_min: float = -math.inf, t_max: float = math.inf
+           ) -> Iterator[Frame]:
+    """The frames with t_min <= t <= t_max (s), in time order (like
+    :func:`telesph.rundir.frames`, reading only those)."""
+    import meshio
+
+    for t, name in frame_times(run_dir):
+        if t_min <= t <= t_max:
+            mesh = meshio.read(Path(run_dir) / name)
+            yield Frame(t, np.asarray(mesh.points), dict(mesh.point_data))
+
+
+def particle_count(run_dir: Path) -> int:
+    """Every particle of the run at its start: fluid, body and wall (the frames hold the
+    fluid and bodies, run.json counts the walls)."""
+    first = next(frames(run_dir, t_max=0.0), None)
+    walls = run_info(run_dir)["particles"]["wall"]
+    if first is None:
+        return int(walls)
+    in_frame = int(np.count_nonzero(first.phase < 0)) if "phase" in first.fields else 0
+    return len(first.points) + (0 if in_frame else int(walls))
+
+
+def by_id(frame: Frame) -> np.ndarray:
+    """Row order of a frame's points by particle id (needs the ``id`` field)."""
+    return np.argsort(frame.fields["id"], kind="stable")
+
+
+def scene_of(run_dir: Path) -> Scene:
+    """The run's scene (its scene.toml)."""
+    return scenefile.load(str(Path(run_dir) / "scene.toml"))
+
+
+def params_of(run_dir: Path) -> dict:
+    """The case's record in run.json: ``case``, ``params`` and what it added (empty
+    ``params`` for a run not started by :func:`execute`)."""
+    return {"params": {}, **run_info(run_dir).get("validation", {})}
+
+
+def steps_table(run_dir: Path) -> dict[str, np.ndarray]:
+    """diagnostics.csv with one row per step, in step order (the run writes the last
+    step's row twice when it completes: the first is kept)."""
+    d = diagnostics(run_dir)
+    _, first = np.unique(d["step"], return_index=True)
+    return {k: v[first] for k, v in d.items()}
