@@ -128,3 +128,28 @@ def test_simulation_holds_the_scene_the_context_and_the_plan_only(tmp_path):
     text = sim.describe_plan()
     for stage in sim.stages:  # telesph plan prints what each stage reads and writes
         assert f"reads {', '.join(stage.reads)}; writes {', '.join(stage.writes)}" in text
+
+
+def test_a_scene_loaded_then_built_is_checked_and_its_bodies_made_once(tmp_path, monkeypatch):
+    from telesph import shapes
+
+    path = tmp_path / "probe.toml"
+    path.write_text(PROBE_2D.replace("probe_2d", "probe_once"))  # not checked before
+    calls = {"checks": 0, "bodies": 0}
+    checks, positions = scenefile._cross_checks, shapes.body_positions
+
+    def counted_checks(scene):
+        calls["checks"] += 1
+        return checks(scene)
+
+    def counted_positions(body, dim):
+        calls["bodies"] += 1
+        return positions(body, dim)
+
+    monkeypatch.setattr(scenefile, "_cross_checks", counted_checks)
+    monkeypatch.setattr(shapes, "body_positions", counted_positions)
+    sim = Simulation(scenefile.load(str(path)))
+    assert calls == {"checks": 1, "bodies": 1}
+    assert sim.particles.count(1) > 0
+    Simulation(scenefile.load(str(path), ("body[0].k=2e4",)))  # another scene: checked again
+    assert calls == {"checks": 2, "bodies": 2}
