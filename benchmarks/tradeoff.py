@@ -39,7 +39,7 @@ stepping: the sum of ``stage_seconds`` in its run.json (scene set-up, the
 frames and diagnostics it writes and the measurement are left out; run.json's
 ``wall_s`` is the run loop with its outputs), after a warm-up of each code
 path (problem, precision, EOS, kernel, pressure force, walls: 20 steps of a
-run) in this process, so no point pays for numba's compilation or cache
+run) in the worker process of its problem, so no point pays for numba's compilation or cache
 loading; steps, particles and the last dt come from the run directory too,
 the limit that set the last dt (``dt_limited_by``, not in the directory) from
 the run's simulation as it ended. A point that diverges (run.json status
@@ -276,7 +276,8 @@ def run(out: Path, quick: bool) -> dict:
               "paper_sources": PAPER_SOURCES, "threads": THREADS, "wall_cap_s": wall_cap_s,
               "spring": setup["spring"],
               "wall_time": "the run's stepping as its run.json records it (the sum of its "
-                           "stage_seconds), after a warm-up of its code path in this process; "
+                           "stage_seconds), after a warm-up of its code path in the worker process "
+                           "of its problem (validation.tradeoff_points); "
                            "the run directories are under runs/tradeoff",
               "study_wall_s": time.perf_counter() - t_start}
     data = {**metadata("tradeoff", THREADS, params, quick, src),

@@ -22,12 +22,10 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+from kernel_pass import PROBE_2D, PROBE_3D  # tests/ is on the path: pytest's or the script's
 
 STEPS = 6  # two neighbour-list builds with a memory sort (sort_every = 5) and a build without
 DATA = Path(__file__).with_name("data") / "bitwise_states.json"
-
-sys.path.insert(0, str(Path(__file__).parent))
-from kernel_pass import PROBE_2D, PROBE_3D  # noqa: E402
 
 # Option families whose stages differ from the built-in scenes' (a few steps each).
 PROBE_SETS: list[tuple[str, tuple[str, ...]]] = [

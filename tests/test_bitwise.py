@@ -7,13 +7,9 @@ file in the same commit, saying why.
 """
 
 import json
-import sys
-from pathlib import Path
 
+import bitwise_states
 import pytest
-
-sys.path.insert(0, str(Path(__file__).parent))
-import bitwise_states  # noqa: E402
 
 
 def test_states_bitwise_as_recorded(tmp_path):

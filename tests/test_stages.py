@@ -12,17 +12,13 @@ with extrapolated pressure; clamp walls; 3D), run from a mid-run state:
 """
 
 import copy
-import sys
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
+from kernel_pass import PROBE_2D, PROBE_3D
 
 from telesph import Simulation, scenefile
-
-sys.path.insert(0, str(Path(__file__).parent))
-from kernel_pass import PROBE_2D, PROBE_3D  # noqa: E402
 
 CLOCK = ("t", "dt", "step", "v_max", "a_max", "cfl_dt", "warned_dt", "walls_stalled")
 PROBES = [("2d", PROBE_2D, ("walls.pressure=extrapolated",)),

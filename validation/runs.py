@@ -9,16 +9,14 @@ run's frames show when they are opened in ParaView.
 
 from __future__ import annotations
 
-import math
 import numbers
-import re
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 
 from telesph import Scene, scenefile
-from telesph.rundir import Frame, diagnostics, run_info
+from telesph.rundir import Frame, diagnostics, frame_times, frames, run_info
 from telesph.runner import Run, RunResult
 
 __all__ = ["Frame", "diagnostics", "run_info", "with_sets", "set_items", "execute", "frames",
@@ -105,27 +103,6 @@ def run_all(case, out: Path, quick: bool):
 
 
 # -- reading a run directory back ---------------------------------------------
-
-def frame_times(run_dir: Path) -> list[tuple[float, str]]:
-    """(time in s, file relative to the run directory) of every frame, in time order."""
-    pvds = sorted(Path(run_dir).glob("*.pvd"))
-    if not pvds:
-        return []
-    return [(float(t), name) for t, name in
-            re.findall(r'timestep="([^"]+)"[^>]*file="([^"]+)"', pvds[0].read_text())]
-
-
-def frames(run_dir: Path, t_min: float = -math.inf, t_max: float = math.inf
-           ) -> Iterator[Frame]:
-    """The frames with t_min <= t <= t_max (s), in time order (like
-    :func:`telesph.rundir.frames`, reading only those)."""
-    import meshio
-
-    for t, name in frame_times(run_dir):
-        if t_min <= t <= t_max:
-            mesh = meshio.read(Path(run_dir) / name)
-            yield Frame(t, np.asarray(mesh.points), dict(mesh.point_data))
-
 
 def particle_count(run_dir: Path) -> int:
     """Every particle of the run at its start: fluid, body and wall (the frames hold the

@@ -98,15 +98,17 @@ class Clock:
         else:
             self.dt = lim["dt"]
 
-    def note_walls(self, hits: int, moving: int) -> None:
-        """Count steps in a row in which the box walls put back every moving particle.
+    def note_walls(self, hits: int, P: Particles) -> None:
+        """Count steps in a row in which the box walls put back (``hits``) every moving
+        particle of ``P``.
 
         Only under a forced dt far above the CFL estimate, which can carry every
         particle through a wall each step: the walls then make the motion, and the
         run would report nonsense as completed.
         """
         if self.fixed_dt > 2.0 * self.cfl_dt:
-            self.walls_stalled = self.walls_stalled + 1 if hits >= moving else 0
+            all_hit = hits >= int(np.count_nonzero(P.moving()))
+            self.walls_stalled = self.walls_stalled + 1 if all_hit else 0
 
     def divergence(self, P: Particles, v_max: float) -> Divergence:
         """Name the cause and the particles of a failed step (only runs once, at failure)."""

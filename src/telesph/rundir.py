@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import re
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -30,17 +31,26 @@ class Frame:
         return self.fields["phase"]
 
 
-def frames(run_dir: Path) -> Iterator[Frame]:
-    """The frames of a run directory in time order (read from its .pvd index)."""
+def frame_times(run_dir: Path) -> list[tuple[float, str]]:
+    """(time in s, file relative to the run directory) of every frame, in time order (from
+    the .pvd index)."""
+    pvds = sorted(Path(run_dir).glob("*.pvd"))
+    if not pvds:
+        return []
+    return [(float(t), name) for t, name in
+            re.findall(r'timestep="([^"]+)"[^>]*file="([^"]+)"', pvds[0].read_text())]
+
+
+def frames(run_dir: Path, t_min: float = -math.inf, t_max: float = math.inf
+           ) -> Iterator[Frame]:
+    """The frames with t_min <= t <= t_max (s) of a run directory, in time order; only those
+    are read."""
     import meshio
 
-    run_dir = Path(run_dir)
-    pvds = sorted(run_dir.glob("*.pvd"))
-    if not pvds:
-        return
-    for t, name in re.findall(r'timestep="([^"]+)"[^>]*file="([^"]+)"', pvds[0].read_text()):
-        mesh = meshio.read(run_dir / name)
-        yield Frame(float(t), np.asarray(mesh.points), dict(mesh.point_data))
+    for t, name in frame_times(run_dir):
+        if t_min <= t <= t_max:
+            mesh = meshio.read(Path(run_dir) / name)
+            yield Frame(t, np.asarray(mesh.points), dict(mesh.point_data))
 
 
 def diagnostics(run_dir: Path) -> dict[str, np.ndarray]:

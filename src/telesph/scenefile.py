@@ -286,7 +286,7 @@ def check(scene: Scene, source: str | None = None) -> shapes.Geometry:
 
 
 def _fingerprint(scene: Scene) -> str:
-    files = [(b.file, *(lambda st: (st.st_size, st.st_mtime_ns))(Path(b.file).stat()))
+    files = [(b.file, Path(b.file).stat().st_size, Path(b.file).stat().st_mtime_ns)
              for b in scene.body if b.shape == "points" and Path(b.file).is_file()]
     return repr((to_dict(scene, resolve=False), files))
 

@@ -174,8 +174,7 @@ def _walls(ctx: StepContext) -> None:
     A = P.arrays
     hits = walls.clamp_to_box(A["x"], A["v"], A["phase"], A["pinned"], P.n, k.box_lo,
                               k.box_hi, k.dim, ctx.scene.walls.model == "free_slip")
-    if ctx.clock.fixed_dt > 2.0 * ctx.clock.cfl_dt:  # (only then is the count needed)
-        ctx.clock.note_walls(hits, int(np.count_nonzero(P.moving())))
+    ctx.clock.note_walls(hits, P)
 
 
 def _backstop(ctx: StepContext) -> None:
