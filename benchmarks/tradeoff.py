@@ -63,6 +63,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from refcodes.workers import run_worker
+from telesph.profiles import PROFILES, SOURCES
 from telesph.scene import Material, Solver, Walls
 
 from .common import footer, metadata, source_fingerprint, write_json
@@ -76,18 +77,12 @@ PRESET_KEYS = ("solver.kernel", "solver.support_ratio", "solver.pressure_force",
 _SECTIONS = {"solver": Solver(), "material": Material(), "walls": Walls()}
 # The shipped defaults: whatever the scene schema gives a key nobody set.
 DEFAULT = {k: getattr(_SECTIONS[k.split(".")[0]], k.split(".")[1]) for k in PRESET_KEYS}
-# The paper's choices (../shared/METHOD.md); the paper gives no time step and no precision.
-PAPER = {"solver.kernel": "muller", "solver.support_ratio": 1.5,
-         "solver.pressure_force": "paper", "solver.density": "mass",
-         "material.eos": "linear", "walls.model": "clamp"}
+# The paper's choices (../shared/METHOD.md), those of telesph.profiles' paper profile among
+# the preset keys (its body keys are left out); the paper gives no time step and no precision.
+PAPER = {k: v for k, v in PROFILES["paper"].items() if k in PRESET_KEYS}
 PAPER_SOURCES = {
-    "solver.kernel": "poly6 / spiky / viscosity Laplacian (Mueller 2003), METHOD.md 1-2",
-    "solver.support_ratio": "r_e = 1.5 l_avr, METHOD.md 2",
-    "solver.pressure_force": "Eq. (5), half the pressure gradient, METHOD.md 2",
-    "solver.density": "mass summation, Eq. (3), METHOD.md 7.2",
-    "material.eos": "linear p = k_press (rho - rho0), Eq. (4), METHOD.md 2",
-    "walls.model": "put back on the wall, v = 0 (3.1.2), METHOD.md 2; only where the case "
-                   "has walls",
+    **{k: SOURCES["paper"][k] for k in PAPER},
+    "walls.model": SOURCES["paper"]["walls.model"] + "; only where the case has walls",
     "solver.cfl": "not given by the paper (METHOD.md 7.8): the default",
     "solver.precision": "not given by the paper: the default",
 }

@@ -52,6 +52,36 @@ def test_two_overlapping_particles_with_positive_pressure_move_apart(dim, form):
     assert np.linalg.norm(P.x[1] - P.x[0]) > d0
 
 
+@pytest.mark.parametrize("dim", [2, 3])
+def test_artificial_viscosity_resists_approach_only_and_conserves_momentum(dim):
+    """Two lone particles (pressure clamped at 0) approaching at +-u: the artificial
+    viscosity pushes them apart with Monaghan's Pi, equal and opposite; receding, nothing."""
+    alpha, u, gap = 0.3, 0.7, 0.12
+    acc = {}
+    for sign in (1.0, -1.0):
+        sc = blob_scene(dim, n=1, nu=0.0)
+        sc.material.clamp_negative = True
+        sc.material.artificial_viscosity = alpha
+        sim = Simulation(sc)
+        P = sim.particles
+        centre = P.arrays["x"][0].copy()
+        P.add(centre[None, :dim] + np.array([[gap] + [0.0] * (dim - 1)]), mass=P["m"][0],
+              rest_density=P["rho0"][0], phase=0)
+        P.arrays["v"][0, 0], P.arrays["v"][1, 0] = sign * u, -sign * u
+        sim.compute_forces()
+        assert np.all(P["p"] == 0.0)
+        acc[sign] = P["a"][:2, 0].copy()
+        h, c, m, rho = sim.k.h, sim.k.sound_speed, P["m"][0], P["rho"][:2]
+        from telesph.kernels import grad_over_r_and_laplacian
+        g = grad_over_r_and_laplacian(gap, sim.k.kc)[0]
+    vr = -2 * u * gap  # (v_0 - v_1) . (x_0 - x_1) when approaching
+    pi = -alpha * c * h * vr / ((gap**2 + 0.01 * h**2) * 0.5 * (rho[0] + rho[1]))
+    expected = -m * pi * g * (-gap)  # a_0 = -m Pi grad_0 W, grad_0 W = g (x_0 - x_1)
+    np.testing.assert_allclose(acc[1.0], [expected, -expected], rtol=1e-12)
+    assert acc[1.0][0] < 0 < acc[1.0][1]  # particle 0 (at -x, moving +x) is slowed
+    np.testing.assert_array_equal(acc[-1.0], [0.0, 0.0])  # receding: no artificial force
+
+
 def test_equations_of_state():
     rho = np.array([900.0, 1000.0, 1100.0])
     rho0 = np.full(3, 1000.0)

@@ -32,6 +32,7 @@ class Constants:
     clamp: bool
     mu: float  # dynamic viscosity nu rho0, Pa s
     nu: float  # kinematic viscosity, m^2/s
+    av: float  # artificial viscosity alpha c h, m^2/s (0: none)
     density_mode: int
     pressure_form: int
     fluid_mass: float  # kg
@@ -60,6 +61,7 @@ def constants(scene: Scene) -> Constants:
         dim=d, h=h, spacing=scene.spacing, kc=kc, gravity=g, sound_speed=c,
         stiffness=c * c, gamma=mat.gamma, eos=EOS_MODES[mat.eos], clamp=mat.clamp_negative,
         mu=mat.viscosity * mat.rest_density, nu=mat.viscosity,
+        av=mat.artificial_viscosity * c * h,
         density_mode=DENSITY_MODES[scene.solver.density],
         pressure_form=PRESSURE_FORMS[scene.solver.pressure_force],
         fluid_mass=mass, box_lo=lo, box_hi=hi,

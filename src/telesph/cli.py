@@ -2,13 +2,16 @@
 
     telesph run SCENE [--out DIR] [--set KEY=VALUE ...] [--t-end T | --steps N] [--resume]
     telesph plan SCENE [--set KEY=VALUE ...]
-    telesph show SCENE [--set KEY=VALUE ...]     the resolved scene as TOML
+    telesph show SCENE [--profile NAME] [--set KEY=VALUE ...]   the resolved scene as TOML
     telesph sweep SCENE --grid KEY=V1,V2 [--grid ...] [--zip] [--repeat N] [--workers N]
                   [--threads N] [--dask ADDRESS] [--set ...] [--t-end T | --steps N] [--out DIR]
     telesph scenes
     telesph cache [--prune [--days D] [--dry-run]]
 
-SCENE is a built-in scene name or a path to a TOML scene file. A user's
+SCENE is a built-in scene name or a path to a TOML scene file. Every scene
+command takes ``--profile NAME`` (``paper``: the paper's literal choices),
+which fills the keys the profile fixes that the scene does not set itself, as
+``--set profile=NAME`` before the other ``--set``. A user's
 mistake ends with one line naming the file, the key and what is allowed
 (exit status 2), never a traceback; a diverged run exits with 3, an
 interrupted one with 130. A sweep exits with 0 when every variant completed or
@@ -28,8 +31,22 @@ from .scene import SceneError
 from .sweep_metrics import METRICS
 
 
+def _sets(args) -> list[str]:
+    """The ``--set`` overrides, ``--profile NAME`` first as ``profile=NAME``; SceneError
+    naming ``--profile`` when a ``--set profile=...`` gives another name."""
+    sets = list(args.set or ())
+    if args.profile is None:
+        return sets
+    for item in sets:
+        path, _, text = item.partition("=")
+        if path.strip() == "profile" and scenefile.parse_value(text.strip()) != args.profile:
+            raise SceneError("--profile", args.profile, f"differs from --set {item.strip()}: "
+                             "give the profile once")
+    return [f"profile={args.profile}", *sets]
+
+
 def _load(args):
-    return scenefile.load(args.scene, args.set or ())
+    return scenefile.load(args.scene, _sets(args))
 
 
 def cmd_scenes(args) -> int:
@@ -47,7 +64,9 @@ def cmd_plan(args) -> int:
 
 
 def cmd_show(args) -> int:
-    print(scenefile.dumps(_load(args)), end="")
+    scene, report = scenefile.load_with_report(args.scene, _sets(args))
+    print("\n".join(report.lines()))
+    print(scenefile.dumps(scene), end="")
     return 0
 
 
@@ -62,10 +81,11 @@ def cmd_run(args) -> int:
     from .runner import Run, StopSignals
 
     _check_length(args)
-    scene = _load(args)
+    sets = _sets(args)
+    scene = scenefile.load(args.scene, sets)
     out = Path(args.out) if args.out else Path("runs") / scene.name
     with StopSignals():  # from here on, SIGINT / SIGTERM stop the run with a checkpoint
-        run = Run(scene, out, source=args.scene, overrides=tuple(args.set or ()),
+        run = Run(scene, out, source=args.scene, overrides=tuple(sets),
                   steps=args.steps, t_end=args.t_end, resume=args.resume,
                   overwrite=args.overwrite, quiet=args.quiet)
         result = run.execute()
@@ -95,7 +115,7 @@ def cmd_sweep(args) -> int:
     _check_length(args)
     grid = parse_grid(args.grid or ())
     out = Path(args.out) if args.out else Path("sweeps") / Path(args.scene).stem
-    res = run_sweep(args.scene, grid, out, sets=tuple(args.set or ()), zipped=args.zip,
+    res = run_sweep(args.scene, grid, out, sets=tuple(_sets(args)), zipped=args.zip,
                     repeat=args.repeat, workers=args.workers, threads=args.threads,
                     dask=args.dask, steps=args.steps, t_end=args.t_end,
                     metrics=args.metric or None, progress=not args.quiet)
@@ -136,6 +156,10 @@ def parser() -> argparse.ArgumentParser:
         q.add_argument("scene", help="built-in scene name or path to a .toml scene file")
         q.add_argument("--set", action="append", metavar="KEY=VALUE",
                        help="override a scene key, e.g. --set solver.dt=1e-4 (repeatable)")
+        q.add_argument("--profile", metavar="NAME",
+                       help="a named set of scene keys: paper (the paper's literal choices, "
+                       "METHOD.md) or default; fills the keys it fixes that the scene and "
+                       "--set do not set (as --set profile=NAME before the other --set)")
 
     q = sub.add_parser("run", help="run a scene into a run directory")
     scene_args(q)

@@ -147,17 +147,21 @@ def wall_pressure(x, rho, p, rho0, phase, n, nb_start, nb_index, kc, g, eos, sti
 
 @parallel_kernel
 def pressure_viscosity_acceleration(x, v, m, rho, p, p_bb, phase, n, nb_start, nb_index, kc,
-                                    form, mu, wall_viscosity, wall_own, body_pressure, a):
+                                    form, mu, av, wall_viscosity, wall_own, body_pressure, a):
     """Steps 7, 8 and the first half of 11: a_i = (f_press + f_vis) / rho_i, m/s^2.
 
-    ``mu`` is the dynamic viscosity nu * rho0 (Pa s). Wall neighbours mirror
-    p_i and rho_i or, when ``wall_own`` is set, bring their own p and rho
+    ``mu`` is the dynamic viscosity nu * rho0 (Pa s). ``av`` = alpha c h (m^2/s) is
+    Monaghan's (1992) artificial viscosity, a_i -= sum_j m_j Pi_ij grad W with
+    Pi_ij = -av (v_ij . r_ij) / ((r^2 + 0.01 h^2) (rho_i + rho_j) / 2) on every pair the
+    pressure acts on that approaches (v_ij . r_ij < 0; walls at rest); 0: none. Wall
+    neighbours mirror p_i and rho_i or, when ``wall_own`` is set, bring their own p and rho
     (:func:`wall_pressure`); when ``wall_viscosity`` is set they act as no-slip
     particles at rest in the viscosity sum. A pair of body particles uses
     ``p_bb`` and feels pressure only when ``body_pressure[phase]`` is set for
     both bodies (int8 per phase); every other pair uses ``p``.
     """
     eps2 = (1e-9 * kc[1]) ** 2
+    av_eps = 0.01 * kc[1] * kc[1]
     for i in prange(n):
         a[i, 0] = 0.0
         a[i, 1] = 0.0
@@ -199,6 +203,11 @@ def pressure_viscosity_acceleration(x, v, m, rho, p, p_bb, phase, n, nb_start, n
                     c = -m[j] * (pi + pj) / (2.0 * rhoj * rhoi)
                 else:
                     c = -m[j] * (pi / (rhoi * rhoi) + pj / (rhoj * rhoj))
+                if av != 0.0:
+                    vjx, vjy, vjz = (0.0, 0.0, 0.0) if wall else (v[j, 0], v[j, 1], v[j, 2])
+                    vr = (v[i, 0] - vjx) * rx + (v[i, 1] - vjy) * ry + (v[i, 2] - vjz) * rz
+                    if vr < 0.0:
+                        c += m[j] * av * vr / ((r2 + av_eps) * 0.5 * (rhoi + rhoj))
                 ax += c * g * rx
                 ay += c * g * ry
                 az += c * g * rz

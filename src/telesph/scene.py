@@ -104,6 +104,11 @@ class Material:
     clamp_negative: bool = key(True, doc="clamp negative pressure to 0")
     mass: str = key("lattice", doc="particle mass: lattice (the initial lattice sums to rho0) "
                     "or spacing (rho0 l^d)", choices=MASS_RULES)
+    artificial_viscosity: float = key(0.0, doc="Monaghan's artificial viscosity alpha: "
+                                      "Pi_ij = -alpha c h (v_ij . r_ij) / ((r^2 + 0.01 h^2) "
+                                      "rho_ij) on approaching pairs, with h the support "
+                                      "radius (Monaghan 1992), wall particles included at rest; "
+                                      "0: none (the paper's)", lo=0.0, hi=1.0)
 
 
 @dataclass
@@ -279,6 +284,11 @@ class Scene:
     solver: Solver = key(factory=Solver)
     output: Output = key(factory=Output)
     name: str = key("scene", doc="the scene's name")
+    profile: str = key("default", doc="a named set of the keys a choice of method fixes: "
+                       "default (the validated defaults) or paper (the paper's literal "
+                       "choices, METHOD.md; telesph.profiles lists the keys); in a scene file "
+                       "or --profile: fills the keys the paper fixes that the scene does not "
+                       "set; in code: telesph.profiles.apply", choices=("default", "paper"))
 
     def gravity_vector(self) -> tuple[float, ...]:
         """Gravity with ``dim`` components; default -9.81 m/s^2 along the last axis."""

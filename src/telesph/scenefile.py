@@ -3,6 +3,8 @@
 A scene file mirrors the dataclasses of :mod:`telesph.scene`: top-level keys
 ``name``, ``dim``, ``gravity``; tables ``[domain]``, ``[walls]``,
 ``[material]``, ``[solver]``, ``[output]``; an array of tables ``[[fluid]]``.
+A top-level ``profile`` (``"paper"``) fills the keys that profile fixes where
+the file and the overrides do not set them (:mod:`telesph.profiles`).
 Every value goes through :func:`validate`, which refuses unknown keys (with a
 did-you-mean), wrong types, out-of-range values, regions outside the domain,
 overlapping blocks and a fixed dt the CFL estimate says will blow up, with
@@ -23,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import bodies, shapes, sizes
+from . import bodies, profiles, shapes, sizes
 from .scene import Domain, Scene, SceneError
 
 BUILTIN_PACKAGE = "telesph.scenes_data"
@@ -80,11 +82,19 @@ def _read_text(path: Path) -> str:
 
 
 def load(scene: str, sets: list[str] | tuple[str, ...] = ()) -> Scene:
-    """Load a scene file or built-in scene, apply ``KEY=VALUE`` overrides, validate."""
+    """Load a scene file or built-in scene, apply ``KEY=VALUE`` overrides, resolve its
+    profile, validate."""
+    return load_with_report(scene, sets)[0]
+
+
+def load_with_report(scene: str, sets: list[str] | tuple[str, ...] = ()
+                     ) -> tuple[Scene, profiles.ProfileReport]:
+    """:func:`load`, and the report of what the scene's profile set and what it kept."""
     raw, source = read_raw(scene)
     for item in sets:
         apply_set(raw, item, source)
-    return validate(raw, source)
+    resolved, report = profiles.resolve(raw, source)
+    return validate(resolved, source), report
 
 
 # -- overrides -------------------------------------------------------------
@@ -249,10 +259,16 @@ def validate(raw: dict, source: str | None = None) -> Scene:
 
 def typed(raw: dict, source: str | None = None) -> Scene:
     """The :class:`Scene` of a raw dict with every key's type, range and allowed values
-    checked, not yet the checks across keys (:func:`check`)."""
+    checked, not yet the checks across keys (:func:`check`).
+
+    The scene's profile (:mod:`telesph.profiles`) first fills the keys it fixes that the
+    dict does not hold (``raw`` is not changed); a dict holding every key, as
+    ``to_dict`` writes it, keeps all its own values.
+    """
     try:
         if not isinstance(raw, dict):
             raise SceneError("scene", raw, "a table")
+        raw, _ = profiles.resolve(raw, source)
         dim_md = dict(next(f for f in fields(Scene) if f.name == "dim").metadata)
         if "dim" not in raw:
             raise SceneError("dim", MISSING, "required: 2 or 3")
@@ -611,6 +627,10 @@ def to_dict(scene: Scene, resolve: bool = True) -> dict:
 
     Resolved: gravity, sound speed and block velocities are written as the
     numbers the run uses, so the file repeats the run exactly.
+
+    ``profile`` is written only when it is not ``default`` (a profile's keys are all
+    written anyway): the dict of a default scene is the one from before profiles
+    existed, so run directories and checkpoints written then still match it.
     """
     def conv(obj):
         if is_dataclass(obj):
@@ -628,6 +648,8 @@ def to_dict(scene: Scene, resolve: bool = True) -> dict:
         return obj
 
     out = conv(copy.deepcopy(scene))
+    if out.get("profile") == "default":
+        del out["profile"]
     if resolve:
         out["gravity"] = list(scene.gravity_vector())
         out["material"]["sound_speed"] = scene.sound_speed()

@@ -118,7 +118,7 @@ def _forces(ctx: StepContext) -> None:
     A, k, L = ctx.particles.arrays, ctx.k, ctx.lists
     fluid.pressure_viscosity_acceleration(
         A["x"], A["v"], A["m"], A["rho"], A["p"], A["p_bb"], A["phase"], ctx.particles.n,
-        L.start, L.index, k.kc, k.pressure_form, k.mu, ctx.scene.walls.viscosity,
+        L.start, L.index, k.kc, k.pressure_form, k.mu, k.av, ctx.scene.walls.viscosity,
         L.wall_lists, ctx.body_pressure, A["a"])
 
 
