@@ -107,14 +107,15 @@ def scene(quick: bool, dim: int = 2, walls: str = TARGET[0], eos: str = TARGET[1
     return with_sets(sc, sets)
 
 
-def measure_run(run_dir: Path) -> dict:
+def measure_run(run_dir: Path, window: float = WINDOW) -> dict:
     """Metrics and profile of one settled column, from its run directory: the pressure
-    averaged over the frames of the last :data:`WINDOW`, positions and density of the
-    last frame (the final state), its kinetic energy from the last row of diagnostics."""
+    averaged over the frames of the last ``window`` seconds (0: the last frame alone),
+    positions and density of the last frame (the final state), its kinetic energy from
+    the last row of diagnostics (NaN when the frames carry no mass)."""
     run_dir = Path(run_dir)
     sc, info = scene_of(run_dir), run_info(run_dir)
     t_end = sc.solver.t_end
-    window = list(frames(run_dir, t_min=t_end - WINDOW))
+    window = list(frames(run_dir, t_min=(1 - 1e-9) * t_end - window))
     samples = [f.fields["pressure"][by_id(f)].astype(float) for f in window]
     last = window[-1]
     order = by_id(last)
@@ -134,7 +135,8 @@ def measure_run(run_dir: Path) -> dict:
     err_inner = (float(np.sqrt(np.sum((p[inner] - ref[inner]) ** 2) / np.sum(ref[inner] ** 2)))
                  if inner.any() else float("nan"))  # none in a tank under 2 h wide (--quick)
     slope = float(-np.polyfit(z[below], p[below], 1)[0] / (rho0 * G))
-    mass = float(last.fields["mass"][order][fluid].sum())
+    mass = (float(last.fields["mass"][order][fluid].sum()) if "mass" in last.fields
+            else float("nan"))
     kinetic = float(steps_table(run_dir)["kinetic"][-1])
     return {"dim": sc.dim, "walls": sc.walls.model, "eos": sc.material.eos,
             "form": sc.solver.pressure_force, "kernel": sc.solver.kernel,

@@ -85,6 +85,7 @@ def default_of(path: str):
 
 
 PAPER: dict[str, object] = {path: value for path, value, _ in _PAPER}
+PAPER_FLUID: dict[str, object] = {k: v for k, v in PAPER.items() if not k.startswith("body.")}
 DEFAULT: dict[str, object] = {path: default_of(path) for path in PAPER}
 NAMES: tuple[str, ...] = tuple(field_of("profile").metadata["choices"])
 # name -> {key path: value}; zip(strict) keeps the schema's choices and these in step
