@@ -11,6 +11,9 @@ import json
 import bitwise_states
 import pytest
 
+OLD_RECORD = bitwise_states.DATA.with_name("bitwise_states_3abce10.json")
+OLD_SCENES = bitwise_states.DATA.with_name("scenes_3abce10")
+
 
 def test_states_bitwise_as_recorded(tmp_path):
     record = json.loads(bitwise_states.DATA.read_text())
@@ -23,4 +26,24 @@ def test_states_bitwise_as_recorded(tmp_path):
     differ = {case: [k for k in now[case] if now[case][k] != record["cases"][case].get(k)]
               for case in now}
     differ = {case: keys for case, keys in differ.items() if keys}
+    assert not differ, f"states differ from commit {record['commit']}: {differ}"
+
+
+def test_scene_files_written_at_3abce10_still_end_bitwise_as_then(tmp_path):
+    """Nothing lost: the resolved scene.toml of every case as telesph wrote it at 3abce10
+    (``tests/data/scenes_3abce10``, before the defaults changed and before
+    material.artificial_viscosity existed) still runs to the states recorded then."""
+    record = json.loads(OLD_RECORD.read_text())
+    if record["machine"] != bitwise_states.machine():
+        pytest.skip(f"hashes recorded on {record['machine']}, this is "
+                    f"{bitwise_states.machine()}: floats may round differently")
+    files = sorted(OLD_SCENES.glob("*.toml"))
+    labels = {f: f.read_text().splitlines()[0].removeprefix("# ").split(":")[0] for f in files}
+    assert sorted(labels.values()) == sorted(record["cases"])
+    differ = {}
+    for f, label in labels.items():
+        now = bitwise_states.run_case(str(f), ())
+        keys = [k for k in now if now[k] != record["cases"][label].get(k)]
+        if keys:
+            differ[label] = keys
     assert not differ, f"states differ from commit {record['commit']}: {differ}"

@@ -109,7 +109,9 @@ def test_damped_body_loses_energy():
 @pytest.mark.parametrize("dim", [2, 3])
 def test_ldens_is_one_unstretched_and_inverse_power_of_uniform_scale(dim):
     n = 6 if dim == 2 else 4
-    sim = Simulation(body_scene(dim, [square(dim, n, h_spr=2.1)]))
+    sc = body_scene(dim, [square(dim, n, h_spr=2.1)])
+    sc.material.eos = "linear"  # the pressures below are checked against p = c^2 (rho - rho0)
+    sim = Simulation(sc)
     P = sim.particles
     sim.compute_forces()
     assert np.all(P["ldens"] == 1.0)

@@ -15,8 +15,9 @@ from telesph.walls import clamp_to_box
 
 
 def dam(precision="float64", **solver):
+    """A coarse dam break in clamp walls (the paper's; no wall particles: cheap)."""
     return scenes.dam_break(dim=2, spacing=0.04, width=0.4, tank=1.2, precision=precision,
-                            dt=2e-4, **solver)
+                            dt=2e-4, walls="clamp", **solver)
 
 
 def test_float32_and_float64_agree_on_a_short_dam_break():

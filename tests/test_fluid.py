@@ -36,7 +36,9 @@ def test_fluid_forces_conserve_linear_momentum(dim, kernel, ratio, form, rng):
 @pytest.mark.parametrize("dim", [2, 3])
 @pytest.mark.parametrize("form", ["paper", "consistent"])
 def test_two_overlapping_particles_with_positive_pressure_move_apart(dim, form):
-    sim = Simulation(blob_scene(dim, form=form, n=1, nu=0.0))
+    sc = blob_scene(dim, form=form, n=1, nu=0.0)
+    sc.material.eos = "linear"  # p = c^2 rho / 2 at half the threshold (Tait: 127 B)
+    sim = Simulation(sc)
     P = sim.particles
     centre = P.arrays["x"][0].copy()
     P.add(centre[None, :dim] + np.array([[0.03] + [0.0] * (dim - 1)]), mass=P["m"][0],

@@ -118,6 +118,7 @@ def test_raising_max_memory_allows_what_the_default_refuses(tmp_path):
 
 def test_huge_domain_with_clamp_walls_runs(tmp_path):
     code, _, err = telesph("run", "dam_break_2d", "--set", "domain.hi=[1e30, 1e30]",
+                           "--set", "walls.model=clamp",
                            "--steps", "2", "--quiet", "--out", tmp_path / "o", timeout=60)
     assert code == 0, err
     assert "Warning" not in err  # no invalid cast in the grid

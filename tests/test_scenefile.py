@@ -147,7 +147,7 @@ def test_builtin_files_match_the_python_builders():
     pairs = {"dam_break_2d": scenes.dam_break(2, spacing=0.01),
              "dam_break_3d": scenes.dam_break(3),
              "hydrostatic_2d": scenes.hydrostatic(2),
-             "hydrostatic_3d": scenes.hydrostatic(3, spacing=0.1)}
+             "hydrostatic_3d": scenes.hydrostatic(3, spacing=0.05)}
     assert set(scenefile.builtin_names()) >= set(pairs)
     for name, built in pairs.items():
         assert scenefile.to_dict(scenefile.load(name)) == scenefile.to_dict(built), name

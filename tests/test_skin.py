@@ -10,8 +10,12 @@ SKIN = 0.3
 
 
 def dam(**solver):
-    return scenes.dam_break(dim=2, spacing=0.04, width=0.4, tank=1.2, walls="particles",
-                            dt=2e-4, **solver)
+    """Boundary particles with mirrored pressure: lists of the fluid and body rows only
+    (the wall rows of extrapolated pressure: test_wall_lists_...)."""
+    sc = scenes.dam_break(dim=2, spacing=0.04, width=0.4, tank=1.2, walls="particles",
+                          dt=2e-4, **solver)
+    sc.walls.pressure = "mirror"
+    return sc
 
 
 def pairs_within_h(sim):

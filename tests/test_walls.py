@@ -111,6 +111,7 @@ def test_backstop_keeps_a_fast_particle_from_passing_the_wall_layers(backstop):
     sc = scenes.hydrostatic(dim=2, spacing=0.05, width=0.4, depth=0.2, walls="particles",
                             dt=2e-4, max_speed=100.0)  # (the sound speed is 19.8 m/s)
     sc.walls.backstop = backstop
+    sc.material.artificial_viscosity = 0.0  # the pressure alone: it lets the particle through
     sim = Simulation(sc)
     P = sim.particles
     f = np.flatnonzero(P["phase"] == 0)
@@ -134,4 +135,4 @@ def test_backstop_off_needs_wall_particles():
     from telesph.scene import SceneError
 
     with pytest.raises(SceneError, match="walls.backstop"):
-        scenefile.load("dam_break_2d", ["walls.backstop=false"])
+        scenefile.load("dam_break_2d", ["walls.model=clamp", "walls.backstop=false"])

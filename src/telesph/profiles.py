@@ -96,6 +96,26 @@ SOURCES: dict[str, dict[str, str]] = {
 }
 
 
+# Keys added after scene files began to store every key (scenefile.dumps), with the value
+# that reproduces a file written before them: a table holding every other key of its
+# section (a resolved file of that time) and not this one gets this value, not the default.
+LEGACY: dict[str, object] = {"material.artificial_viscosity": 0.0}
+
+
+def _fill_legacy(raw: dict) -> tuple[tuple[str, object], ...]:
+    """Give the legacy keys their old values in the complete tables of ``raw`` (in place)."""
+    filled = []
+    for path, value in LEGACY.items():
+        section, leaf = path.split(".")
+        table = raw.get(section)
+        others = {f.name for f in fields(_section_class(Scene, section))} - {
+            p.split(".")[1] for p in LEGACY if p.startswith(section + ".")}
+        if isinstance(table, dict) and leaf not in table and others <= set(table):
+            table[leaf] = copy.deepcopy(value)
+            filled.append((path, value))
+    return tuple(filled)
+
+
 @dataclass(frozen=True)
 class ProfileReport:
     """What resolving a scene's profile did.
@@ -108,14 +128,18 @@ class ProfileReport:
     name: str
     filled: tuple[tuple[str, object], ...] = ()
     kept: tuple[tuple[str, object, object], ...] = ()
+    legacy: tuple[tuple[str, object], ...] = ()
 
     def lines(self) -> list[str]:
         """The report as TOML comment lines (``telesph show``'s header)."""
-        head = f'# profile "{self.name}": {DESCRIPTIONS[self.name]}'
+        head = [f'# profile "{self.name}": {DESCRIPTIONS[self.name]}']
+        if self.legacy:
+            head.append("# a file written before these keys existed, their old values: "
+                        + ", ".join(f"{k} = {_text(v)}" for k, v in self.legacy))
         if self.name == "default":
-            return [head]
+            return head
         filled = ", ".join(f"{k} = {_text(v)}" for k, v in self.filled) or "nothing"
-        out = [head, f"# set by the profile: {filled}"]
+        out = [*head, f"# set by the profile: {filled}"]
         if self.kept:
             out.append("# kept the scene's own: " + ", ".join(
                 f"{k} = {_text(mine)} " + ("(the profile's too)" if _same(mine, theirs)
@@ -178,11 +202,14 @@ def resolve(raw: dict, source: str | None = None) -> tuple[dict, ProfileReport]:
 
     The profile is ``raw["profile"]`` (absent: ``default``, which fills nothing: its
     values are the schema's defaults). SceneError naming ``profile`` for an unknown name.
+    Before the profile, a table written in full before a key of :data:`LEGACY` existed
+    gets that key's old value (a run directory's scene.toml repeats its run).
     """
     name = check_name(raw.get("profile", "default"), source)
     out = copy.deepcopy(raw)
+    legacy = _fill_legacy(out)
     if name == "default":
-        return out, ProfileReport(name)
+        return out, ProfileReport(name, legacy=legacy)
     filled, kept = [], []
     for path, value in PROFILES[name].items():
         for table, leaf, where in _raw_slots(out, path):
@@ -191,7 +218,7 @@ def resolve(raw: dict, source: str | None = None) -> tuple[dict, ProfileReport]:
             else:
                 table[leaf] = copy.deepcopy(value)
                 filled.append((where, value))
-    return out, ProfileReport(name, tuple(filled), tuple(kept))
+    return out, ProfileReport(name, tuple(filled), tuple(kept), legacy)
 
 
 def _objects(scene: Scene, path: str) -> list[tuple[object, str]]:

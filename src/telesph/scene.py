@@ -69,7 +69,7 @@ class Domain:
 class Walls:
     """Wall model on the faces of the domain box."""
 
-    model: str = key("clamp", doc="clamp: the paper's (back onto the wall, v = 0); free_slip: "
+    model: str = key("particles", doc="clamp: the paper's (back onto the wall, v = 0); free_slip: "
                      "back onto the wall, normal v = 0; particles: boundary particles; none",
                      choices=WALL_MODELS)
     layers: int = key(0, doc="wall-particle layers; 0: enough to cover the kernel support",
@@ -77,15 +77,23 @@ class Walls:
     volume: str = key("lattice", doc="wall-particle volume: lattice (the fluid lattice site's) "
                       "or akinci (1 / sum of W over wall particles)", choices=WALL_VOLUMES)
     viscosity: bool = key(True, doc="wall particles enter the viscosity sum at rest (no-slip)")
-    pressure: str = key("mirror", doc="wall-particle pressure in the pressure force: mirror (the "
-                        "pressure and density of the particle it acts on, Akinci et al. 2012) or "
+    pressure: str = key("auto", doc="wall-particle pressure in the pressure force: mirror (the "
+                        "pressure and density of the particle it acts on, Akinci et al. 2012), "
                         "extrapolated (its own, from its fluid neighbours plus the hydrostatic "
-                        "term, Adami et al. 2012; walls.model = particles only)",
-                        choices=WALL_PRESSURES)
+                        "term, Adami et al. 2012; walls.model = particles only) or auto "
+                        "(extrapolated with wall particles; the other models have none). A "
+                        "resolved scene file writes what auto chose", choices=WALL_PRESSURES)
     backstop: bool = key(True, doc="particles only: a fluid or body particle that passes the "
                          "first layer of wall particles is put back on it with its outward "
                          "normal velocity removed (the pressure alone lets fast or isolated "
                          "particles through the layers); false: the pure boundary-particle model")
+
+    def effective_pressure(self) -> str:
+        """``pressure`` with ``auto`` resolved: extrapolated for wall particles, else mirror
+        (no wall particles: nothing acts)."""
+        if self.pressure != "auto":
+            return self.pressure
+        return "extrapolated" if self.model == "particles" else "mirror"
 
 
 @dataclass
@@ -98,13 +106,13 @@ class Material:
     viscosity: float = key(0.0, "m^2/s", "kinematic viscosity nu (mu = nu rho0)", lo=0.0)
     sound_speed: float = key(0.0, "m/s", "sound speed c (k_press = c^2); 0: 10 sqrt(2 |g| H), H "
                              "the tallest block, or 10 x the fastest block speed", lo=0.0)
-    eos: str = key("linear", doc="linear: p = c^2 (rho - rho0), the paper's (4); tait: "
+    eos: str = key("tait", doc="linear: p = c^2 (rho - rho0), the paper's (4); tait: "
                    "p = rho0 c^2 / gamma ((rho/rho0)^gamma - 1)", choices=tuple(EOS_MODES))
     gamma: float = key(7.0, doc="Tait exponent", lo=1.0)
     clamp_negative: bool = key(True, doc="clamp negative pressure to 0")
     mass: str = key("lattice", doc="particle mass: lattice (the initial lattice sums to rho0) "
                     "or spacing (rho0 l^d)", choices=MASS_RULES)
-    artificial_viscosity: float = key(0.0, doc="Monaghan's artificial viscosity alpha: "
+    artificial_viscosity: float = key(0.5, doc="Monaghan's artificial viscosity alpha: "
                                       "Pi_ij = -alpha c h (v_ij . r_ij) / ((r^2 + 0.01 h^2) "
                                       "rho_ij) on approaching pairs, with h the support "
                                       "radius (Monaghan 1992), wall particles included at rest; "
@@ -127,13 +135,13 @@ class FluidBlock:
 class Solver:
     """Discretisation and time stepping."""
 
-    kernel: str = key("muller", doc="muller: poly6 / spiky / viscosity Laplacian (the paper's); "
-                      "cubic_spline; wendland (C2)", choices=tuple(FAMILIES))
-    support_ratio: float = key(1.5, doc="support radius h / fluid spacing l (the paper: 1.5)",
+    kernel: str = key("cubic_spline", doc="muller: poly6 / spiky / viscosity Laplacian (the "
+                      "paper's); cubic_spline; wendland (C2)", choices=tuple(FAMILIES))
+    support_ratio: float = key(2.0, doc="support radius h / fluid spacing l (the paper: 1.5)",
                                lo=1.0, hi=4.0)
     pressure_force: str = key("consistent", doc="consistent: Monaghan's symmetric form; paper: "
                               "(5), half the pressure gradient", choices=tuple(PRESSURE_FORMS))
-    density: str = key("mass", doc="mass: summation (3); volume: rho0_i sum_j V0_j W_ij",
+    density: str = key("volume", doc="mass: summation (3); volume: rho0_i sum_j V0_j W_ij",
                        choices=tuple(DENSITY_MODES))
     dt: float = key(0.0, "s", "fixed time step; 0: adaptive from the CFL estimate", lo=0.0)
     cfl: float = key(0.4, doc="Courant factor of the sound-speed limit", lo=0.0, lo_open=True,

@@ -319,7 +319,7 @@ def _cross_checks(scene: Scene) -> None:
     if not scene.walls.backstop and scene.walls.model != "particles":
         raise SceneError("walls.backstop", False, "only with walls.model = particles (is "
                          f"{scene.walls.model}): the other wall models have no wall particles")
-    if scene.walls.pressure != "mirror" and scene.walls.model != "particles":
+    if scene.walls.pressure == "extrapolated" and scene.walls.model != "particles":
         raise SceneError("walls.pressure", scene.walls.pressure, "only with walls.model = "
                          f"particles (is {scene.walls.model}): the other wall models have no "
                          "wall particles; use mirror")
@@ -653,6 +653,7 @@ def to_dict(scene: Scene, resolve: bool = True) -> dict:
     if resolve:
         out["gravity"] = list(scene.gravity_vector())
         out["material"]["sound_speed"] = scene.sound_speed()
+        out["walls"]["pressure"] = scene.walls.effective_pressure()
         for b in out["fluid"]:
             b.setdefault("velocity", [0.0] * scene.dim)
     return out

@@ -41,7 +41,8 @@ def context(scene: Scene) -> StepContext:
     else:
         spring_dt, body_pressure = None, np.zeros(len(scene.body) + 1, dtype=np.int8)
     solver = scene.solver
-    wall_lists = scene.walls.model == "particles" and scene.walls.pressure == "extrapolated"
+    wall_lists = (scene.walls.model == "particles"
+                  and scene.walls.effective_pressure() == "extrapolated")
     lists = NeighbourLists(scene.dim, k.h, k.box_lo, k.box_hi, solver.skin, solver.sort_every,
                            wall_lists)
     clock = Clock(k.spacing, k.sound_speed, k.nu, k.gravity, solver.cfl, solver.dt,

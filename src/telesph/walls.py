@@ -28,7 +28,7 @@ from numba import prange
 from .parallel import parallel_kernel
 
 WALL_MODELS = ("clamp", "free_slip", "particles", "none")
-WALL_PRESSURES = ("mirror", "extrapolated")
+WALL_PRESSURES = ("auto", "mirror", "extrapolated")  # auto: extrapolated with wall particles
 WALL_VOLUMES = ("lattice", "akinci")  # walls.volume: see build.add_wall_particles
 
 
