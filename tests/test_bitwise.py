@@ -47,3 +47,20 @@ def test_scene_files_written_at_3abce10_still_end_bitwise_as_then(tmp_path):
         if keys:
             differ[label] = keys
     assert not differ, f"states differ from commit {record['commit']}: {differ}"
+
+
+def test_a_checkpoint_written_at_3abce10_is_accepted_by_its_scene():
+    """A state whose scene text is a 3abce10 file (no artificial_viscosity key) matches the
+    scene that file loads to now, so an old run resumes."""
+    import numpy as np
+
+    from telesph import Simulation, scenefile
+
+    path = OLD_SCENES / "hydrostatic_2d.toml"
+    sim = Simulation(scenefile.load(str(path)))
+    state = sim.get_state()
+    state["scene"] = np.frombuffer(path.read_text().encode(), dtype=np.uint8)
+    Simulation(scenefile.load(str(path))).set_state(state)  # no SceneError
+    other = Simulation(scenefile.load(str(path), ["material.artificial_viscosity=0.5"]))
+    with pytest.raises(Exception, match="artificial_viscosity"):
+        other.set_state(state)

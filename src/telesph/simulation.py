@@ -168,7 +168,10 @@ class Simulation:
         if "scene" in state:  # states since the reliability issue carry their scene
             import tomllib
 
-            theirs = tomllib.loads(bytes(state["scene"]).decode())
+            # typed as a file is: a key added since the state was written takes the value
+            # that repeats it (profiles.LEGACY), as its run directory's scene.toml does
+            theirs = scenefile.to_dict(scenefile.typed(
+                tomllib.loads(bytes(state["scene"]).decode())))
             ours = scenefile.to_dict(self.scene)
             for d in (theirs, ours):
                 d.pop("output", None)
