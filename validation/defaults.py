@@ -295,8 +295,11 @@ def docs_page(doc: dict, figure: str) -> str:
         f"{FRONT_MEAN_MAX:g} and its worst point at most {FRONT_WORST_MAX:g}; the fastest "
         f"fluid particle at every step below {JET_BOUND:g} sqrt(2 g H); the floating box's "
         f"draft within {DRAFT_TOL:g} of half its height. A set without boundary particles "
-        "runs the dam break with them too (`dam_break_2d_particles`). Wall time: the "
-        "stepping of every run, one at a time on this machine.",
+        "runs the dam break with them too (`dam_break_2d_particles`). The shipped "
+        "`dam_break_3d` runs for the chosen set and the paper's only (its front against the "
+        "same 2D data, the same speed bound); it does not enter the choice. Wall time: the "
+        "stepping of every run (the sum of its run.json `stage_seconds`), one run at a time "
+        "on this machine.",
         "",
         f"The default is the cheapest set meeting every target (sets within {COST_TIE:.0%} "
         "of the cheapest count as equal; the smallest worst value / tolerance wins): "
@@ -312,6 +315,16 @@ def docs_page(doc: dict, figure: str) -> str:
     return "\n".join(lines)
 
 
+def write_outputs(doc: dict, out: Path, stem: str) -> None:
+    """The table, the fronts' plot and (the full study in the default folder) docs/defaults.md
+    of a results document; prints the table."""
+    (out / f"{stem}.md").write_text(table(doc))
+    plot_fronts(doc, out / f"{stem}_front.png")
+    if not doc["quick"] and out.resolve() == DEFAULT_OUT.resolve():
+        DOCS.write_text(docs_page(doc, f"../validation/output/{stem}_front.png"))
+    print(table(doc))
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m validation.defaults", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -319,7 +332,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
     parser.add_argument("--sets", nargs="*", default=list(SETS), help="sets to run")
     parser.add_argument("--no-3d", action="store_true", help="skip the 3D dam break")
+    parser.add_argument("--render", action="store_true", help="run nothing: write the table, "
+                        "plot and docs page again from OUT/defaults.json")
     args = parser.parse_args(argv)
+    if args.render:
+        import json
+
+        doc = json.loads((args.out / "defaults.json").read_text())
+        write_outputs(doc, args.out, "defaults")
+        return 0 if doc["chosen"] else 1
     unknown = [s for s in args.sets if s not in SETS]
     if unknown:
         parser.error(f"unknown set(s) {unknown}; allowed: {', '.join(SETS)}")
@@ -340,11 +361,7 @@ def main(argv: list[str] | None = None) -> int:
            "summary": {n: summary(r) for n, r in results.items()}, "sets": results}
     stem = "defaults_quick" if args.quick else "defaults"
     write_json(args.out / f"{stem}.json", doc)
-    (args.out / f"{stem}.md").write_text(table(doc))
-    plot_fronts(doc, args.out / f"{stem}_front.png")
-    if not args.quick and args.out.resolve() == DEFAULT_OUT.resolve():
-        DOCS.write_text(docs_page(doc, f"../validation/output/{stem}_front.png"))
-    print(table(doc))
+    write_outputs(doc, args.out, stem)
     print(f"chosen: {chosen} (the cheapest of {len(results)} sets meeting every target)")
     return 0 if chosen else 1
 
