@@ -5,31 +5,30 @@ import pytest
 
 from telesph import Domain, FluidBlock, Material, Scene, Solver, Walls
 
-# A tiny 2D scene file: a 0.2 x 0.4 m column (50 particles) in a 0.8 x 0.6 m box. It holds
-# the fluid keys of the defaults before the defaults study (clamp walls, poly6 / spiky at
-# 1.5 l, linear EOS, mass summation, no artificial viscosity): the run machinery's tests
-# (divergence at a forced dt, walls that stop the motion, resumes) were written for them.
-TINY = """
+# A tiny 2D scene file: a 0.2 x 0.4 m column (50 particles) in a 0.8 x 0.6 m box, without
+# fluid keys (what a profile fills: tests/test_profiles.py).
+TINY_BARE = """
 name = "tiny"
 dim = 2
 [domain]
 lo = [0.0, 0.0]
 hi = [0.8, 0.6]
-[walls]
-model = "clamp"
-[material]
-eos = "linear"
-artificial_viscosity = 0.0
 [[fluid]]
 lo = [0.0, 0.0]
 hi = [0.2, 0.4]
 spacing = 0.04
 [solver]
-kernel = "muller"
-support_ratio = 1.5
-density = "mass"
 t_end = 0.05
 """
+# The same column with the fluid keys of the defaults before the defaults study (clamp
+# walls, poly6 / spiky at 1.5 l, linear EOS, mass summation, no artificial viscosity): the
+# run machinery's tests (divergence at a forced dt, walls that stop the motion, resumes)
+# were written for them.
+TINY = (TINY_BARE
+        .replace("[[fluid]]", '[walls]\nmodel = "clamp"\n[material]\neos = "linear"\n'
+                 'artificial_viscosity = 0.0\n[[fluid]]')
+        .replace("[solver]\n", '[solver]\nkernel = "muller"\nsupport_ratio = 1.5\n'
+                 'density = "mass"\n'))
 
 # A small box body to append to TINY.
 BODY = """

@@ -7,6 +7,7 @@ import tomllib
 
 import pytest
 from conftest import BODY
+from conftest import TINY_BARE as TINY  # no fluid keys: the profile fills them all
 
 from telesph import Simulation, profiles, scenefile
 from telesph.cli import main
@@ -16,20 +17,6 @@ PAPER_VALUES = {"solver.kernel": "muller", "solver.support_ratio": 1.5,
                 "solver.pressure_force": "paper", "solver.density": "mass",
                 "material.eos": "linear", "walls.model": "clamp",
                 "material.artificial_viscosity": 0.0}
-# conftest's tiny column without its fluid keys, so that a profile has them all to fill
-TINY = """
-name = "tiny"
-dim = 2
-[domain]
-lo = [0.0, 0.0]
-hi = [0.8, 0.6]
-[[fluid]]
-lo = [0.0, 0.0]
-hi = [0.2, 0.4]
-spacing = 0.04
-[solver]
-t_end = 0.05
-"""
 SECOND_BODY = BODY.replace("[0.4, 0.1]", "[0.6, 0.1]").replace("[0.5, 0.2]", "[0.7, 0.2]")
 
 
