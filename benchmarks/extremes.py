@@ -72,9 +72,10 @@ def case_sets(case: dict) -> list[str]:
     return sets
 
 
-def cfl_estimate(case: dict, model: str) -> float:
-    """The CFL time step of the case at t = 0 with a body model of :data:`MODELS`, s."""
-    sets = [*MODELS[model][1], *case_sets(case)]
+def cfl_estimate(case: dict, model: str, model_sets=None) -> float:
+    """The CFL time step of the case at t = 0 with a body model of :data:`MODELS` (or the
+    ``--set`` items ``model_sets``), s."""
+    sets = [*(MODELS[model][1] if model_sets is None else model_sets), *case_sets(case)]
     return Simulation(scenefile.load(str(SCENE), sets)).dt_estimate()
 
 
@@ -117,13 +118,19 @@ def run(out: Path, quick: bool) -> dict:
     return results
 
 
-def run_model(model: str, out: Path, quick: bool, factors, t_end) -> tuple[list, Path, int]:
-    """Every case x dt of one body model through one sweep: (points, sweep folder, threads)."""
+def run_model(model: str, out: Path, quick: bool, factors, t_end, sets=None
+              ) -> tuple[list, Path, int]:
+    """Every case x dt of one body model through one sweep: (points, sweep folder, threads).
+
+    ``sets``: the model's ``--set`` items (default ``MODELS[model]``'s; another study names
+    its own models this way).
+    """
+    sets = MODELS[model][1] if sets is None else tuple(sets)
     cases = [(None, None)] + (QUICK_CASES if quick else CASES)
     points, grid = [], {k: [] for k in (*BASE, "solver.dt")}
     for key, value in cases:
         case = dict(BASE) if key is None else {**BASE, key: value}
-        est = cfl_estimate(case, model)
+        est = cfl_estimate(case, model, sets)
         for factor in (None, *factors):
             dt = 0.0 if factor is None else factor * est
             for k in BASE:
@@ -138,7 +145,7 @@ def run_model(model: str, out: Path, quick: bool, factors, t_end) -> tuple[list,
     folder = Path(out) / f"extremes_sweep_{model}{'_quick' if quick else ''}"
     if folder.exists():
         shutil.rmtree(folder)
-    res = run_sweep(str(SCENE), grid, folder, sets=("solver.force_dt=true", *MODELS[model][1]),
+    res = run_sweep(str(SCENE), grid, folder, sets=("solver.force_dt=true", *sets),
                     zipped=True, t_end=t_end, metrics=("cost", "state", "energy"))
     for p, row in zip(points, res.rows, strict=True):
         p.update(status=row["status"], outcome=outcome(row), error=row["error"],

@@ -1,0 +1,557 @@
+"""The body-model study: every candidate telescopic-body model through the same checks.
+
+``python -m validation.body_models [--quick] [--out DIR] [--models NAME ...] [--render]``
+
+A body model is the set of keys that decide how a body meets the fluid and itself
+(:data:`MODELS`): the density summation (``solver.density``), where L^dens acts
+(``body.ldens``) and body-body SPH pressure (``body.body_pressure``); the paper's literal
+reading is the paper profile's keys, every one of them. Every other fluid key is the
+validated default (:data:`FLUID`: the body scenes pin older fluid keys in their files and
+the study overrides them). Each model runs through the problems below, each measured from
+its run directories alone:
+
+- ``archimedes``: ``validation.archimedes`` parts (a) buoyant force on a pinned box and (b)
+  draft of a floating box, within :data:`ARCH_TOL` of Archimedes; (c) the sink threshold of
+  the contracted box within :data:`SINK_TOL` of sqrt(0.7), all 2D.
+- ``penetration``: every setting of ``validation.penetration`` (floor at -80 m), the model
+  and its baseline, which differs from it in ``body.ldens = "off"`` alone. Targets: at most
+  :data:`LEAK_MAX` leaked up to the design stretch, and where the baseline leaks more than
+  :data:`OFF_LEAKS`, at most :data:`RATIO_MAX` times its largest leaked count.
+- ``hanging``: the shipped ``membrane_2d`` with 1, 2 and 3 layers at its spring coefficient,
+  the floor :data:`HANG_FLOOR` m down, so that nothing is below the membrane within twice
+  its sag (checked: ``clearance``). Target: the 3-layer membrane leaks at most
+  :data:`LEAK_MAX`; the 1- and 2-layer numbers are reported.
+- ``extremes``: the map of ``benchmarks.extremes`` (k, d, nu, specific gravity 0.1-10,
+  stretch 1-5; adaptive and fixed dt) with the model's keys. Targets: no run ends
+  non-finite; the adaptive dt completes every case some fixed dt below the CFL estimate
+  completes; the peak kinetic energy of no completed run above :data:`KE_MAX` times that of
+  its base case, the same case and dt with the model's conventional counterpart
+  (``ldens = "off"``, no body-body pressure): a heavy body falling carries more kinetic
+  energy than the map's base case by physics, not by a run-away (the ratio to the map's
+  base case is kept too).
+- ``fig3``: the shipped ``telescopic_box_2d`` (the paper's Fig. 3 story), full length. Story
+  (``story_checks``): floats settled before the squeeze, sinks while squeezed, recovers
+  once released, rides higher inflated than before the squeeze, floats settled again;
+  tilt reported.
+
+The chosen model is the one meeting every target (several: the fewest misses, then the
+smallest worst value / tolerance), reported as the best of the models run. Results:
+``OUT/body_models.json`` (commit, machine, every model's keys, metrics and checks),
+``OUT/body_models.md`` (the table) and ``OUT/body_models.png``; run directories under
+``OUT/runs/body_models/``. Each model's results are written to
+``OUT/body_models_parts/MODEL.json`` as it finishes, so models can run in separate
+processes (``--models A B`` in one, ``--models C`` in another, at one commit) and
+``--assemble --models A B C`` builds the results from them. ``--quick``: the case
+modules' quick settings, two extremes cases, a short Fig. 3 at twice the spacing; for the
+tests.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from telesph import profiles, scenefile
+
+from . import archimedes, penetration
+from .common import provenance_block, write_json
+from .runs import execute, run_info, set_items, with_sets
+
+NAME = "body_models"
+DEFAULT_OUT = Path(__file__).resolve().parent / "output"
+ARCH_TOL = 0.05
+SINK_TOL = 0.03
+LEAK_MAX = 0.001
+OFF_LEAKS = 0.01
+RATIO_MAX = 0.1
+KE_MAX = 3.0
+HANG_FLOOR = -250.0
+HANG_LAYERS = (1, 2, 3)
+SETTLED_M = 1.0  # a float has settled when its centre moves less than this over 4 s
+SINK_DEPTH = 5.0  # m, half the telescopic box's side: how far below its float it must sink
+
+# the validated fluid defaults, which the body scenes' files still pin otherwise
+FLUID = {"solver.kernel": "cubic_spline", "solver.support_ratio": 2.0,
+         "solver.pressure_force": "consistent", "material.eos": "tait",
+         "material.artificial_viscosity": 0.5}
+# name -> (keys, what it is); "body.X" means key X of every body
+MODELS: dict[str, tuple[dict, str]] = {
+    "rest_volume": ({"solver.density": "volume", "body.ldens": "rest_volume",
+                     "body.body_pressure": False},
+                    "volume summation, rest volume / L^dens in every density sum, no "
+                    "body-body pressure"),
+    "rest_volume_bp": ({"solver.density": "volume", "body.ldens": "rest_volume",
+                        "body.body_pressure": True},
+                       "as rest_volume with body-body pressure (telescopic_box_* until now)"),
+    "volume_body_fluid": ({"solver.density": "volume", "body.ldens": "body_fluid",
+                           "body.body_pressure": False},
+                          "volume summation, L^dens in body-fluid pairs (the schema's body "
+                          "default until now)"),
+    "mass_body_fluid": ({"solver.density": "mass", "body.ldens": "body_fluid",
+                         "body.body_pressure": False},
+                        "mass summation, L^dens in body-fluid pairs (membrane_* and "
+                        "jellyfish_* until now)"),
+    "paper": (dict(profiles.PAPER), "the paper read literally (profile paper: mass "
+              "summation, literal L^dens, body-body pressure, poly6/spiky at 1.5 l, linear "
+              "EOS, clamp walls)"),
+}
+
+
+def model_keys(model: str) -> dict:
+    """Every key a model's runs set: the fluid defaults, then the model's own."""
+    return {**FLUID, **MODELS[model][0]}
+
+
+def conventional(keys: dict) -> dict:
+    """The model's conventional counterpart: L^dens off, no body-body pressure."""
+    return {**keys, "body.ldens": "off", "body.body_pressure": False}
+
+
+def without_ldens(keys: dict) -> dict:
+    """The baseline of a model: the same keys with L^dens off."""
+    return {**keys, "body.ldens": "off"}
+
+
+def expand(keys: dict, bodies: int) -> dict:
+    """``body.X`` as ``body[i].X`` for each of ``bodies`` bodies; other keys as they are."""
+    out = {}
+    for k, v in keys.items():
+        if k.startswith("body."):
+            out.update({f"body[{i}].{k[5:]}": v for i in range(bodies)})
+        else:
+            out[k] = v
+    return out
+
+
+def keys_id(keys: dict) -> str:
+    """A short stable name of a key set (runs of equal keys share a directory)."""
+    return hashlib.sha1(json.dumps(keys, sort_keys=True).encode()).hexdigest()[:8]
+
+
+class Runner:
+    """Runs a scene into ``root/PROBLEM/NAME_KEYSID`` once per key set in this process."""
+
+    def __init__(self, out: Path, fresh: bool = True):
+        self.root = Path(out) / "runs" / NAME
+        self.fresh = fresh
+
+    def run(self, problem: str, name: str, keys: dict, build, params: dict) -> Path:
+        run_dir = self.root / problem / f"{name}_{keys_id(keys)}"
+        done = (run_dir / "run.json").exists() and run_info(run_dir)["status"] in (
+            "completed", "diverged")
+        if self.fresh or not done:
+            sc = build()
+            print(f"{problem} / {run_dir.name} ...", flush=True)
+            execute(sc, run_dir, case=NAME, params=params, require=False)
+        return run_dir
+
+
+# -- archimedes --------------------------------------------------------------
+
+def archimedes_problem(runner: Runner, keys: dict, quick: bool) -> dict:
+    """Parts (a), (b), (c) of the Archimedes case with the model's keys."""
+    density = keys["solver.density"]
+    out, checks = {}, {}
+    for part in ("a", "b"):
+        run_dir = runner.run("archimedes", part, keys, lambda p=part: with_sets(
+            archimedes.scene(quick, part=p, density=density), expand(keys, 1)), {"part": part})
+        if run_info(run_dir)["status"] != "completed":
+            checks[f"({part}) completed"] = _check(run_info(run_dir)["status"], "completed")
+            continue
+        m = archimedes.measure_run(run_dir, quick)
+        out[part] = {k: m[k] for k in ("ratio", "particles", "steps", "wall_s")
+                     if k in m}
+        if part == "a":
+            out[part]["stderr"] = m["stderr"]
+            checks["(a) |force / rho0 g V - 1|"] = _check(abs(m["ratio"] - 1.0), ARCH_TOL)
+        else:
+            out[part]["tilt_deg"] = m["tilt_deg"]
+            checks["(b) |draft / half height - 1|"] = _check(abs(m["ratio"] - 1.0), ARCH_TOL)
+    svals, vel = archimedes.s_values(quick), []
+    for s in svals:
+        run_dir = runner.run("archimedes", f"c_s{s:g}", keys, lambda s=s: with_sets(
+            archimedes.scene(quick, part="c", density=density, s=s), expand(keys, 1)),
+            {"part": "c", "s": s})
+        ok = run_info(run_dir)["status"] == "completed"
+        vel.append(archimedes.squeezed(run_dir, quick)["velocity"] if ok else math.nan)
+    s_meas = archimedes.threshold(svals, vel)
+    out["c"] = {"s": svals, "velocity": vel, "threshold": s_meas}
+    err = abs(s_meas - archimedes.S_ANALYTIC) if np.isfinite(s_meas) else math.inf
+    checks["(c) |sink threshold - sqrt(0.7)|"] = _check(err, SINK_TOL)
+    out["checks"] = checks
+    return out
+
+
+# -- penetration and the hanging membrane -------------------------------------
+
+def _membrane(runner: Runner, problem: str, s: dict, keys: dict, quick: bool, label: str,
+              extra: dict | None = None) -> dict:
+    """One membrane run (penetration's scene of setting ``s``) measured as that case does."""
+    params = {**s, "variant": label}
+    sets = {**expand(keys, 1), **(extra or {})}
+    run_dir = runner.run(problem, penetration.dir_name(s, "x")[:-2], keys | (extra or {}),
+                         lambda: penetration.scene(quick, s["layers"], s["spacing"], s["k"],
+                                                   variant="off", sets=sets), params)
+    r = penetration.measure_run(run_dir)
+    keep = ("max_leaked", "max_frac", "final_leaked", "design_frac", "within_design",
+            "peak_stretch", "lowest_body_y", "first_leak_stretch", "breach_stretch",
+            "n_fluid", "wall_s", "diverged", "design")
+    return {k: r[k] for k in keep} | {"t": r["t"].tolist(), "leaked": r["leaked"].tolist(),
+                                       "run_dir": str(run_dir)}
+
+
+def penetration_problem(runner: Runner, keys: dict, quick: bool) -> dict:
+    """Every penetration setting with the model and with L^dens off (nothing else changed)."""
+    base = without_ldens(keys)
+    rows, checks = [], {}
+    for s in penetration.settings_of(quick):
+        cand = _membrane(runner, "penetration", s, keys, quick, "model")
+        off = _membrane(runner, "penetration", s, base, quick, "ldens_off")
+        name = penetration.label(s)
+        ratio = cand["max_leaked"] / off["max_leaked"] if off["max_leaked"] else None
+        rows.append({"setting": name, "model": cand, "ldens_off": off, "ratio": ratio})
+        checks[f"{name}: leaked to design stretch"] = _check(cand["design_frac"], LEAK_MAX)
+        if off["max_frac"] > OFF_LEAKS:
+            checks[f"{name}: leaked / ldens off"] = _check(ratio, RATIO_MAX)
+    return {"settings": rows, "checks": checks}
+
+
+def hanging_problem(runner: Runner, keys: dict, quick: bool) -> dict:
+    """membrane_2d with 1, 2, 3 layers, the floor far below (nothing below it)."""
+    first = penetration.settings_of(quick)[0]
+    k = first["k"] if quick else penetration.PAPER_K
+    rows, checks = [], {}
+    for layers in HANG_LAYERS:
+        s = {"group": "hanging", "layers": layers, "spacing": 0.5, "k": k}
+        r = _membrane(runner, "hanging", s, keys, quick, "model",
+                      {"domain.lo": [0.0, HANG_FLOOR]})
+        sag = 50.0 - r["lowest_body_y"]
+        r["sag_m"] = sag
+        r["sag_over_clearance"] = sag / max(r["lowest_body_y"] - HANG_FLOOR, 1e-9)
+        rows.append({"layers": layers, **r})
+        checks[f"{layers} layers: sag / clearance to the floor"] = _check(
+            r["sag_over_clearance"], 0.5)
+        if layers == 3:
+            checks["3 layers: largest leaked fraction"] = _check(r["max_frac"], LEAK_MAX)
+    return {"layers": rows, "checks": checks}
+
+
+# -- extremes ------------------------------------------------------------------
+
+def extremes_problem(runner: Runner, keys: dict, quick: bool, cache: dict) -> dict:
+    """The extremes map with the model's keys and with its conventional counterpart."""
+    from benchmarks import extremes
+
+    def points_of(k: dict) -> list[dict]:
+        kid = keys_id(k)
+        if kid not in cache:
+            factors = extremes.QUICK_FACTORS if quick else extremes.FACTORS
+            sets = tuple(set_items(expand(k, 1)))
+            cache[kid] = extremes.run_model(kid, runner.root / "extremes", quick, factors,
+                                            0.3 if quick else None, sets=sets)[0]
+        return cache[kid]
+
+    mine, ref = points_of(keys), points_of(conventional(keys))
+    targets = extremes.check(mine)
+    worst, worst_case, rows = 0.0, None, []
+    for p in mine:
+        q = next(r for r in ref if r["case"] == p["case"] and r["dt_factor"] == p["dt_factor"])
+        ratio = math.nan
+        if p["outcome"] == "completed" and q.get("kinetic_peak"):
+            ratio = float(p["kinetic_peak"]) / float(q["kinetic_peak"])
+            if ratio > worst:
+                worst, worst_case = ratio, f"{p['case']} dt x{p['dt_factor']}"
+        rows.append({k: p.get(k) for k in ("case", "dt_factor", "outcome", "t_reached",
+                                          "kinetic_peak", "error")}
+                    | {"ke_over_conventional": ratio,
+                       "ke_over_map_base": extremes.kinetic_ratio(p, mine),
+                       "conventional_outcome": q["outcome"]})
+    bad = targets["every_run_finite_or_stopped"]
+    adapt = targets["adaptive_completes_what_fixed_below_estimate_completes"]
+    checks = {"runs not finite or failed": _check(
+                  bad["outcomes"]["silent"] + bad["outcomes"]["failed"], 0),
+              "cases the adaptive dt misses": _check(len(adapt["cases_missed"]), 0),
+              "peak kinetic energy / conventional": _check(worst, KE_MAX)}
+    return {"points": rows, "outcomes": bad["outcomes"], "adaptive_missed":
+            adapt["cases_missed"], "adaptive_detail": adapt["detail"],
+            "worst_ke_case": worst_case, "checks": checks}
+
+
+# -- Fig. 3 ------------------------------------------------------------------
+
+def fig3_problem(runner: Runner, keys: dict, quick: bool) -> dict:
+    """The shipped telescopic_box_2d (Fig. 3) with the model's keys, and its story."""
+    from paper_figures import fig3
+
+    sets = set_items(expand(keys, 1)) + (list(fig3.QUICK_SETS) if quick else [])
+    run_dir = runner.run("fig3", "telescopic_box_2d", keys,
+                         lambda: scenefile.load(fig3.SCENE, sets + ["solver.threads=1"]), {})
+    info = run_info(run_dir)
+    if info["status"] != "completed":
+        return {"status": info["status"], "error": str(info.get("error")),
+                "checks": {"completed": _check(info["status"], "completed")}}
+    s, _, sc = fig3.series(run_dir)
+    times = tuple(sc.actuation[0].times)
+    numbers = fig3.phase_numbers(s, times)
+    return {"status": "completed", "t": s["t"].tolist(), "com_height": s["com_height"].tolist(),
+            "free_surface": s["free_surface"].tolist(), "numbers": numbers,
+            "tilt_max_deg": float(np.max(np.abs(s["tilt_deg"]))),
+            "wall_s": info["wall_s"], "checks": story_checks(numbers)}
+
+
+def story_checks(numbers: dict) -> dict:
+    """The Fig. 3 story as checks (values <= tolerance pass) from ``fig3.phase_numbers``."""
+    pre, final = numbers["float before squeeze"], numbers["final float"]
+    infl, low = numbers["inflated, end of hold"], numbers["lowest after release"]
+    speeds = numbers["speeds_m_per_s"]
+
+    def spread(w):
+        return w["com_height_range_m"][1] - w["com_height_range_m"][0]
+
+    return {"floats settled before the squeeze: centre's range over 4 s (m)": _check(
+                spread(pre), SETTLED_M),
+            "sinks while squeezed: centre's speed (m/s)": _check(speeds["sinking, squeezed"],
+                                                                 0.0),
+            "sinks: lowest centre after release - float centre (m)": _check(
+                low["com_height_m"] - pre["com_height_m"], -SINK_DEPTH),
+            "recovers once released: -centre's speed (m/s)": _check(
+                -speeds["rising, released"], 0.0),
+            "rides higher inflated: float centre - inflated centre (m)": _check(
+                pre["com_height_m"] - infl["com_height_m"], 0.0),
+            "floats settled again: centre's range over 4 s (m)": _check(spread(final),
+                                                                        SETTLED_M),
+            "floats again: depth of the centre below the surface (m)": _check(
+                -final["com_minus_surface_m"], SINK_DEPTH)}
+
+
+# -- the study ------------------------------------------------------------------
+
+PROBLEMS = ("archimedes", "penetration", "hanging", "extremes", "fig3")
+
+
+def _check(value, tolerance) -> dict:
+    """A check dict: passes when value <= tolerance (or equals a string tolerance)."""
+    if isinstance(tolerance, str):
+        return {"value": value, "tolerance": tolerance, "passed": value == tolerance}
+    v = None if value is None else float(value)
+    return {"value": v, "tolerance": float(tolerance),
+            "passed": v is not None and bool(v <= tolerance)}
+
+
+def run_model(model: str, out: Path, quick: bool, problems=PROBLEMS, cache=None,
+              fresh: bool = True) -> dict:
+    """Every problem of one model: its metrics and checks."""
+    keys = model_keys(model)
+    runner = Runner(out, fresh)
+    cache = {} if cache is None else cache
+    res = {"keys": keys, "about": MODELS[model][1], "problems": {}}
+    for problem in problems:
+        if problem == "extremes":
+            res["problems"][problem] = extremes_problem(runner, keys, quick, cache)
+        else:
+            fn = {"archimedes": archimedes_problem, "penetration": penetration_problem,
+                  "hanging": hanging_problem, "fig3": fig3_problem}[problem]
+            res["problems"][problem] = fn(runner, keys, quick)
+    return res
+
+
+def summary(result: dict) -> dict:
+    """A model's misses, worst value / tolerance and pass over every problem it ran."""
+    checks = [c for r in result["problems"].values() for c in r["checks"].values()]
+    ratios = []
+    for c in checks:
+        if isinstance(c["tolerance"], str) or c["value"] is None:
+            ratios.append(0.0 if c["passed"] else math.inf)
+        elif c["tolerance"] > 0:
+            ratios.append(c["value"] / c["tolerance"])
+        else:
+            ratios.append(0.0 if c["passed"] else math.inf)
+    misses = sum(not c["passed"] for c in checks)
+    return {"passed": misses == 0, "misses": misses, "checks": len(checks),
+            "worst_ratio": max(ratios, default=0.0)}
+
+
+def choose(results: dict) -> str | None:
+    """The model meeting every target (several: the smallest worst value / tolerance)."""
+    passing = [n for n, r in results.items() if summary(r)["passed"]]
+    if not passing:
+        return None
+    return min(passing, key=lambda n: summary(results[n])["worst_ratio"])
+
+
+def _fmt(v) -> str:
+    if v is None:
+        return "-"
+    return f"{v:.3g}" if isinstance(v, float) else str(v)
+
+
+def table(doc: dict) -> str:
+    """The markdown table of a results document: a row per check, a column per model."""
+    models = list(doc["models"])
+    lines = ["| problem | check | " + " | ".join(
+        f"**{m}**" if m == doc["chosen"] else m for m in models) + " |",
+             "|" + "---|" * (len(models) + 2)]
+    rows = {}
+    for m in models:
+        for p, r in doc["models"][m]["problems"].items():
+            for name in r["checks"]:
+                rows.setdefault((p, name), None)
+    for p, name in rows:
+        cells = []
+        for m in models:
+            c = doc["models"][m]["problems"].get(p, {}).get("checks", {}).get(name)
+            cells.append("" if c is None else
+                         f"{_fmt(c['value'])} {'ok' if c['passed'] else 'MISS'}")
+        lines.append(f"| {p} | {name} (limit) | " + " | ".join(cells) + " |")
+    s = {m: summary(doc["models"][m]) for m in models}
+    lines.append("| all | misses / checks | " + " | ".join(
+        f"{s[m]['misses']} / {s[m]['checks']}" for m in models) + " |")
+    lines += ["", "| model | keys (besides the fluid defaults) | what it is |", "|---|---|---|"]
+    for m in models:
+        own = {k: v for k, v in doc["models"][m]["keys"].items() if k not in FLUID
+               or doc["models"][m]["keys"][k] != FLUID.get(k)}
+        lines.append(f"| {m} | " + ", ".join(f"`{k} = {json.dumps(v)}`" for k, v in own.items())
+                     + f" | {doc['models'][m]['about']} |")
+    return "\n".join(lines) + "\n"
+
+
+def plot(doc: dict, path: Path) -> None:
+    """(a) Archimedes (c) velocities, (b) penetration leaks, (c) hanging leaks, (d) Fig. 3."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 2, figsize=(13, 9))
+    models = list(doc["models"])
+    ax = axes[0, 0]
+    for n, m in enumerate(models):
+        c = doc["models"][m]["problems"].get("archimedes", {}).get("c")
+        if c:
+            ax.plot(c["s"], c["velocity"], "o-", color=f"C{n}", ms=3,
+                    label=f"{m} (s* = {_fmt(c['threshold'])})")
+    ax.axvline(archimedes.S_ANALYTIC, color="k", lw=0.8, label="analytic sqrt(0.7)")
+    ax.axhline(0, color="0.6", lw=0.6)
+    ax.set(xlabel="contraction factor s", ylabel="mean vertical velocity (m/s)",
+           title="(a) Archimedes (c): contracted box, s.g. 0.7")
+    ax.legend(fontsize=7)
+    ax = axes[0, 1]
+    width = 0.8 / max(1, len(models))
+    names = None
+    for n, m in enumerate(models):
+        pen = doc["models"][m]["problems"].get("penetration")
+        if not pen:
+            continue
+        names = [r["setting"] for r in pen["settings"]]
+        xs = np.arange(len(names)) + (n - (len(models) - 1) / 2) * width
+        ax.bar(xs, [100 * r["model"]["max_frac"] for r in pen["settings"]], width,
+               color=f"C{n}", label=f"{m}")
+        ax.scatter(xs, [100 * r["ldens_off"]["max_frac"] for r in pen["settings"]],
+                   marker="_", color="k", s=60)
+    if names:
+        ax.set_xticks(np.arange(len(names)), [s.replace(" k=", "\nk=") for s in names],
+                      fontsize=6)
+    ax.set_yscale("symlog", linthresh=0.1)
+    ax.axhline(100 * LEAK_MAX, color="0.5", ls=":", lw=0.8)
+    ax.set(ylabel="largest leaked fraction (%)",
+           title="(b) penetration: model (bars), its L^dens-off baseline (black ticks)")
+    ax.legend(fontsize=7)
+    ax = axes[1, 0]
+    for n, m in enumerate(models):
+        h = doc["models"][m]["problems"].get("hanging")
+        if not h:
+            continue
+        for r in h["layers"]:
+            ax.plot(r["t"], 100 * np.asarray(r["leaked"]) / r["n_fluid"], color=f"C{n}",
+                    ls=("-", "--", ":")[r["layers"] - 1] if r["layers"] <= 3 else "-",
+                    label=f"{m}, {r['layers']} layer(s)")
+    ax.set_yscale("symlog", linthresh=0.1)
+    ax.set(xlabel="t (s)", ylabel="leaked fluid (%)",
+           title=f"(c) free-hanging membrane (floor at {HANG_FLOOR:g} m)")
+    ax.legend(fontsize=6, ncol=2)
+    ax = axes[1, 1]
+    for n, m in enumerate(models):
+        f = doc["models"][m]["problems"].get("fig3")
+        if f and f.get("status") == "completed":
+            ax.plot(f["t"], f["com_height"], color=f"C{n}", label=m)
+            ax.plot(f["t"], f["free_surface"], color=f"C{n}", lw=0.5, ls=":")
+    ax.set(xlabel="t (s)", ylabel="box centre height (m; dotted: free surface)",
+           title="(d) Fig. 3 story, telescopic_box_2d")
+    ax.legend(fontsize=7)
+    prov = doc["provenance"]
+    fig.suptitle(f"body-model study (chosen: {doc['chosen']}), commit {prov['commit'][:10]}",
+                 fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def write_outputs(doc: dict, out: Path, stem: str) -> None:
+    (out / f"{stem}.md").write_text(table(doc))
+    plot(doc, out / f"{stem}.png")
+    print(table(doc))
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m validation.body_models", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--quick", action="store_true", help="small and short, for tests")
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    parser.add_argument("--models", nargs="*", default=list(MODELS), help="models to run")
+    parser.add_argument("--problems", nargs="*", default=list(PROBLEMS), help="problems to run")
+    parser.add_argument("--reuse", action="store_true", help="measure run directories already "
+                        "there (completed or diverged) instead of running them again")
+    parser.add_argument("--assemble", action="store_true", help="run nothing: build the "
+                        "results from the models' files in OUT/body_models_parts (written "
+                        "by runs of --models in separate processes)")
+    parser.add_argument("--render", action="store_true", help="run nothing: write the table "
+                        "and figure again from OUT/body_models.json")
+    args = parser.parse_args(argv)
+    stem = "body_models_quick" if args.quick else "body_models"
+    if args.render:
+        doc = json.loads((args.out / f"{stem}.json").read_text())
+        write_outputs(doc, args.out, stem)
+        return 0 if doc["chosen"] else 1
+    bad = [m for m in args.models if m not in MODELS] + [
+        p for p in args.problems if p not in PROBLEMS]
+    if bad:
+        parser.error(f"unknown {bad}; models: {', '.join(MODELS)}; problems: "
+                     f"{', '.join(PROBLEMS)}")
+    parts = args.out / f"{stem}_parts"
+    parts.mkdir(parents=True, exist_ok=True)
+    prov = provenance_block()
+    cache: dict = {}
+    if not args.assemble:
+        for m in args.models:
+            res = run_model(m, args.out, args.quick, args.problems, cache, not args.reuse)
+            write_json(parts / f"{m}.json", {"provenance": prov, "result": res})
+    results, provs = {}, {}
+    for m in args.models:
+        part = json.loads((parts / f"{m}.json").read_text())
+        results[m], provs[m] = part["result"], part["provenance"]
+    commits = {p["commit"] for p in provs.values()}
+    if len(commits) > 1:
+        raise SystemExit(f"{parts}: the models ran at different commits {sorted(commits)}; "
+                         "run them again at one")
+    prov = next(iter(provs.values()))
+    chosen = choose(results)
+    doc = {"study": NAME, "quick": args.quick, "provenance": prov, "problems": args.problems,
+           "targets": {"ARCH_TOL": ARCH_TOL, "SINK_TOL": SINK_TOL, "LEAK_MAX": LEAK_MAX,
+                       "OFF_LEAKS": OFF_LEAKS, "RATIO_MAX": RATIO_MAX, "KE_MAX": KE_MAX,
+                       "SETTLED_M": SETTLED_M},
+           "fluid": FLUID, "chosen": chosen,
+           "summary": {m: summary(r) for m, r in results.items()}, "models": results}
+    write_json(args.out / f"{stem}.json", doc)
+    write_outputs(doc, args.out, stem)
+    print(f"chosen: {chosen} (the best of {len(results)} models; None: none met every target)")
+    return 0 if chosen else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
