@@ -135,7 +135,9 @@ def test_ldens_is_one_unstretched_and_inverse_power_of_uniform_scale(dim):
     ("off", False, False, False), ("literal", True, True, False),
     ("rest_volume", True, True, True)])
 def test_ldens_variants_move_the_right_thresholds(variant, lower_f, lower_b, lower_v):
-    sim = Simulation(body_scene(2, [square(2, 6, ldens=variant)], density="volume"))
+    sim = Simulation(body_scene(2, [square(2, 6, ldens=variant,
+                                           body_pressure=variant == "literal")],
+                                density="volume"))
     P = sim.particles
     x0 = P.x.copy()
     P["x"][:, :2] = 1.4 * x0

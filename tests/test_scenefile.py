@@ -68,6 +68,8 @@ def test_bad_input_gives_one_clear_error(tiny, sets, expect):
 @pytest.mark.parametrize("sets,expect", [
     (["body[0].shape=cube"], ["body[0].shape = 'cube'", "box", "sheet"]),
     (["body[0].ldens=rest_volume"], ["body[0].ldens", "solver.density = 'volume'"]),
+    (["body[0].ldens=literal"], ["body[0].ldens = 'literal'", "body_pressure = true",
+                                 "ldens = 'body_fluid'"]),
     (["body[0].pin=rim"], ["body[0].pin", "sheet or cap"]),
     (["body[0].pin=region"], ["body[0].pin_lo", "pin_hi"]),
     (["body[0].hi=[0.9, 0.2]"], ["body[0]", "outside the domain"]),
@@ -80,6 +82,13 @@ def test_bad_body_input_gives_one_clear_error(tiny, sets, expect):
     msg = error(tiny, *sets)
     for part in expect:
         assert part in msg, (part, msg)
+
+
+def test_literal_ldens_with_body_pressure_loads(tiny):
+    """The alias refused above is only the one without body-body pressure."""
+    tiny.write_text(TINY + BODY)
+    sc = scenefile.load(str(tiny), ["body[0].ldens=literal", "body[0].body_pressure=true"])
+    assert sc.body[0].ldens == "literal" and sc.body[0].body_pressure
 
 
 def test_bad_actuation_and_tap_input(tiny):

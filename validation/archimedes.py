@@ -31,7 +31,9 @@ paper's, and ``volume``, rest-volume summation).
     s* = 0.837. The measured threshold is where the mean vertical velocity
     over t = 3-8 s changes sign, interpolated linearly between the swept s.
     For L^dens off, literal, body_fluid and rest_volume (volume summation
-    only), body-body pressure off and on. Target |s_measured - s*| <= 0.03.
+    only), body-body pressure off and on (literal only with it on: without
+    it, it is body_fluid bit for bit, and the scene check refuses it).
+    Target |s_measured - s*| <= 0.03.
 
 Each run (:func:`runs`; its scene :func:`scene`) goes through
 ``telesph.runner.Run`` into ``DIR/runs/archimedes/NAME`` and is measured from
@@ -259,7 +261,9 @@ def variants(quick: bool):
     for density in DENSITIES:
         names = ("off", "literal", "body_fluid") + (("rest_volume",) if density == "volume"
                                                     else ())
-        combos += [(density, n, bp) for n, bp in itertools.product(names, (False, True))]
+        # literal without body-body pressure is body_fluid (refused by the scene check)
+        combos += [(density, n, bp) for n, bp in itertools.product(names, (False, True))
+                   if not (n == "literal" and not bp)]
     return combos
 
 

@@ -430,6 +430,11 @@ def _check_bodies(scene: Scene) -> list[tuple[np.ndarray, float]]:
         if b.pin == "rim" and b.shape not in ("sheet", "cap"):
             raise SceneError(f"{where}.pin", b.pin, "rim is defined for shape sheet or cap; use "
                              "pin = 'region' for other shapes")
+        if b.ldens == "literal" and not b.body_pressure:
+            raise SceneError(f"{where}.ldens", b.ldens, "without body_pressure = true this is "
+                             "the model ldens = 'body_fluid' (the threshold toward bodies "
+                             "acts only in body-body pressure): set body_pressure = true, or "
+                             "ldens = 'body_fluid'")
         if b.ldens == "rest_volume" and scene.solver.density != "volume":
             raise SceneError(f"{where}.ldens", b.ldens, "needs solver.density = 'volume' (the "
                              "rest volume enters the density sum only there)")
