@@ -18,14 +18,15 @@ particles at theirs (the fluid spacing), coloured held (blue) or leaked
 (red); below them the leaked count over time for both, and the membrane's
 sag and stretch.
 
-Leak (``telesph.metrics.leaked_below_sheet``, as in
+Leak (``telesph.metrics.SheetLeakCounter``, as in
 ``validation/penetration.py``): a fluid particle more than 0.5 m (half the
-fluid spacing) below the lowest body particle of any layer in its 1 m
-column. Sag: the initial height of the lowest body particle minus its
-current height. Stretch: the bottom layer's nearest-neighbour distances
-(pairs one body spacing apart at t = 0, pinned rim included), summed, over
-their rest sum (in 2D this is the bottom layer's arc length over its rest
-length); the largest single pair ratio is kept as the local stretch.
+fluid spacing) below the membrane's bottom layer, the mesh through its
+particles in lattice order (past the pinned rim included). Sag: the
+initial height of the lowest body particle minus its current height.
+Stretch: the bottom layer's nearest-neighbour distances (pairs one body
+spacing apart at t = 0, pinned rim included), summed, over their rest sum
+(in 2D this is the bottom layer's arc length over its rest length); the
+largest single pair ratio is kept as the local stretch.
 
 Written per figure: ``STEM.png``, ``STEM_leaks.csv`` (every plotted series),
 ``STEM_caption.txt``, ``STEM.json`` (provenance and the numbers), and the
@@ -44,7 +45,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from telesph import scenefile
-from telesph.metrics import leaked_below_sheet
+from telesph.metrics import SheetLeakCounter
 
 from .common import (
     circles,
@@ -57,8 +58,8 @@ from .common import (
     write_provenance,
 )
 
-L_FLUID = 1.0  # fluid spacing l of both scenes, m: the leak counter's column width
-MARGIN = 0.5 * L_FLUID  # leak margin below the body's lower envelope, m
+L_FLUID = 1.0  # fluid spacing l of both scenes, m: floor contact and rim radius
+MARGIN = 0.5 * L_FLUID  # leak margin below the membrane's bottom layer, m
 MODELS = {"method": (), "conventional": ('body[0].ldens="off"',)}
 LABELS = {"method": "method (L$^{dens}$, body-fluid)",
           "conventional": "conventional (no L$^{dens}$)"}
@@ -157,16 +158,20 @@ def analyse(run_dir: Path, setup: Setup) -> dict:
     snaps = {}
     geo = None
     want = np.array(setup.times)
+    floor = float(scenefile.load(str(Path(run_dir) / "scene.toml")).domain.lo[-1])
     for f in frames(run_dir):
         if geo is None:
             a, b, r0, spacing = bottom_pairs(f)
             geo = {"a": a, "b": b, "r0": r0, "body_spacing": spacing,
-                   "lowest0": float(f.points[f.phase > 0, d - 1].min())}
+                   "lowest0": float(f.points[f.phase > 0, d - 1].min()),
+                   "counter": SheetLeakCounter(f.fields["id"], f.phase, f.points[:, :d], 1,
+                                               spacing, floor, MARGIN, L_FLUID, L_FLUID)}
         x = f.points[:, :d]
         phase = f.phase
         fluid, body = phase == 0, phase > 0
-        leaked = leaked_below_sheet(x[fluid], x[body], L_FLUID, MARGIN)
         ids = f.fields["id"]
+        through, past_rim, _ = geo["counter"].count(ids, phase, x)
+        leaked = np.isin(ids[fluid], np.concatenate([through, past_rim]))
         row = np.full(int(ids.max()) + 1, -1)
         row[ids] = np.arange(len(ids))
         r = np.linalg.norm(x[row[geo["a"]]] - x[row[geo["b"]]], axis=1)

@@ -12,7 +12,7 @@ import pytest
 
 from paper_figures import fig2
 from paper_figures.common import frames, read_csv
-from telesph.metrics import leaked_below_sheet
+from telesph.metrics import SheetLeakCounter
 
 pytestmark = pytest.mark.slow  # a paper figure's whole quick run: long for the quick loop
 
@@ -87,10 +87,13 @@ def test_csv_is_the_run_data(made, series):
     """The last leaked counts recomputed from the run directories' last frames."""
     out, _ = made
     for model in fig2.MODELS:
-        last = list(frames(out / STEM / model))[-1]
-        x, phase = last.points[:, :2], last.phase
-        n = int(leaked_below_sheet(x[phase == 0], x[phase > 0], 1.0, fig2.MARGIN).sum())
-        assert n == series[f"leaked_{model}"][-1]
+        every = list(frames(out / STEM / model))
+        first, last = every[0], every[-1]
+        counter = SheetLeakCounter(first.fields["id"], first.phase, first.points[:, :2], 1,
+                                   0.5, 0.0, fig2.MARGIN, 1.0, 1.0)
+        for f in every:
+            through, rim, _ = counter.count(f.fields["id"], f.phase, f.points[:, :2])
+        assert len(through) + len(rim) == series[f"leaked_{model}"][-1]
         assert last.t == pytest.approx(series["t" if model == "method" else "t_conventional"][-1])
 
 

@@ -31,14 +31,22 @@ from y = 0 to y = -80 m, so that the sagging membrane (its lowest particle
 reached y = -19 m, in the softest setting; the shipped floor would have
 stopped it) never lands on the floor, where fluid could not get below it.
 
-Leak test (``telesph.metrics.leaked_below_sheet``), every 0.5 s of
-simulated time: a fluid particle has leaked when it lies more than
-MARGIN = 0.5 l below the lowest body particle (any layer) in its column
-of width l (bins of 1 m along x). The counts with margins 0 and 2 l are
-kept too (``leaked_m0``, ``leaked_m2``): leaks here are breaches that
-drain, so the three differ only while fluid pours through (by up to 21
-particles in one sample) and agree in every final count. A leaked particle
-still sliding down beside the bag can count late; none counts early.
+Leak test (``telesph.metrics.leak_census``), every 0.5 s of simulated
+time: a fluid particle has leaked when it lies more than MARGIN = 0.5 l
+below the membrane's bottom layer, the mesh through its particles in
+their lattice order (a vertical ray up from it crosses that polyline an
+odd number of times: fluid beside the bag outside it counts, fluid inside
+the bag or beyond the membrane's ends does not, however far the springs
+stretch and wherever other layers go). One below it within RIM_RADIUS of
+the pinned rim when first seen there has slipped past the rim and is
+counted apart (``past_rim``). A sample where the bottom layer is within
+CONTACT of the floor (``floor_contact``) cannot show a leak, so a run
+that touched the floor up to its design stretch is ``undecidable``, never
+held. The counts with margins 0 and 2 l are kept too (``leaked_m0``,
+``leaked_m2``). Until the mesh counter, the test was the lowest body
+particle (any layer) per 1 m column, blind beside steep bag walls, under
+stray particles and across empty columns of a stretched gap
+(tests/test_metrics.py).
 
 Stretch: the arc length of the bottom layer (the polyline through its
 particles in their initial order, pinned ends included) over its rest
@@ -101,12 +109,13 @@ body as built) and the body spacing from scene.toml; a run that diverged
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
 
 from telesph import scenefile
-from telesph.metrics import leaked_below_sheet
+from telesph.metrics import SheetLeakCounter
 
 from .common import at_most
 from .runs import Frame, by_id, execute, frames, params_of, run_info, scene_of, set_items
@@ -114,7 +123,9 @@ from .runs import Frame, by_id, execute, frames, params_of, run_info, scene_of, 
 NAME = "penetration"
 SCENE = "membrane_2d"
 L_FLUID = 1.0  # fluid spacing l of the scene, m
-MARGIN = 0.5 * L_FLUID  # leak margin below the body's lower envelope, m
+MARGIN = 0.5 * L_FLUID  # leak margin below the membrane's bottom layer, m
+CONTACT = L_FLUID  # the bottom layer this close to the floor: no fluid fits below it, m
+RIM_RADIUS = L_FLUID  # below the membrane this close to its pinned rim: past the rim, m
 FLOOR = -80.0  # domain floor, m (the scene's is 0)
 SAMPLE = 0.5  # sampling interval, s
 LEAK_LIMIT = 0.001  # target 1: largest leaked fraction up to the design stretch
@@ -164,10 +175,10 @@ def scene(quick: bool, layers: int | None = None, spacing: float | None = None,
     return scenefile.load(SCENE, keys + set_items(sets))
 
 
-def geometry(first: Frame, spacing: float) -> dict:
-    """Bottom-layer ids in x order, its rest arc length (m), and the in-layer springs
-    (nearest neighbours at the body spacing ``spacing`` m in one layer, as built: the
-    first frame of a run)."""
+def geometry(first: Frame, spacing: float, floor: float) -> dict:
+    """Bottom-layer ids in x order, its rest arc length (m), the in-layer springs (nearest
+    neighbours at the body spacing ``spacing`` m in one layer) and a leak counter per
+    margin (MARGIN, 0, 2 l; the floor at ``floor`` m), as built: the first frame of a run."""
     from scipy.spatial import cKDTree
 
     order = by_id(first)
@@ -182,41 +193,61 @@ def geometry(first: Frame, spacing: float) -> dict:
     r0 = np.linalg.norm(xb[pairs[:, 0]] - xb[pairs[:, 1]], axis=1)
     inlayer = (np.isclose(r0, spacing, rtol=1e-6)
                & np.isclose(xb[pairs[:, 0], 1], xb[pairs[:, 1], 1]))
+    counters = {key: SheetLeakCounter(pid, phase, x0, 1, spacing, floor, m, CONTACT,
+                                      RIM_RADIUS)
+                for key, m in (("leaked", MARGIN), ("leaked_m0", 0.0),
+                               ("leaked_m2", 2.0 * L_FLUID))}
     return {"bottom": pid[bottom][along], "rest_arc": rest_arc, "a": pb[pairs[inlayer, 0]],
-            "b": pb[pairs[inlayer, 1]], "r0": r0[inlayer]}
+            "b": pb[pairs[inlayer, 1]], "r0": r0[inlayer], "counters": counters}
 
 
-def sample(frame: Frame, geo: dict) -> tuple[int, int, int, float, float, float]:
-    """Leaked counts (margins MARGIN, 0, 2 l), mean and local stretch, lowest body y (m)
-    of one frame."""
+def sample(frame: Frame, geo: dict) -> dict:
+    """One frame (in order): fluid below the membrane's bottom layer through it (margins
+    MARGIN, 0, 2 l) and past its rim (margin MARGIN), whether it touches the floor, mean
+    and local stretch and the lowest body y (m)."""
     pid, phase = frame.fields["id"], frame.phase
     row = np.full(int(pid.max()) + 1, -1)
     row[pid] = np.arange(len(pid))
     x = frame.points[:, :2].astype(float)
-    xf, xb = x[phase == 0], x[phase > 0]
-    counts = [int(leaked_below_sheet(xf, xb, L_FLUID, m).sum())
-              for m in (MARGIN, 0.0, 2.0 * L_FLUID)]
+    out = {}
+    for key, counter in geo["counters"].items():
+        leaked, rim, contact = counter.count(pid, phase, x)
+        out[key] = len(leaked)
+        if key == "leaked":
+            out["past_rim"], out["floor_contact"] = len(rim), contact
     bottom = x[row[geo["bottom"]]]
-    arc = float(np.linalg.norm(np.diff(bottom, axis=0), axis=1).sum()) / geo["rest_arc"]
+    out["stretch"] = float(np.linalg.norm(np.diff(bottom, axis=0), axis=1).sum()) / geo[
+        "rest_arc"]
     r = np.linalg.norm(x[row[geo["a"]]] - x[row[geo["b"]]], axis=1)
-    return (*counts, arc, float(np.max(r / geo["r0"])), float(xb[:, 1].min()))
+    out["local_stretch"] = float(np.max(r / geo["r0"]))
+    out["body_ymin"] = float(x[phase > 0, 1].min())
+    return out
 
 
 def measure_run(run_dir: Path) -> dict:
     """One run's series (a sample per frame, every SAMPLE s) and summary (SI units), from
-    its run directory; a run that diverged ends at its last frame before that."""
+    its run directory; a run that diverged ends at its last frame before that.
+
+    A fluid particle below the membrane counts as past the rim (``past_rim``) when it was
+    within RIM_RADIUS of the pinned rim in the first sample it was below, as leaked
+    (``leaked``) otherwise; ``floor_contact``: the bottom layer within CONTACT of the
+    floor in that sample (nothing could get below it there).
+    """
     run_dir = Path(run_dir)
     info, rec, sc = run_info(run_dir), params_of(run_dir), scene_of(run_dir)
     s = {k: rec["params"][k] for k in ("group", "layers", "spacing", "k")}
-    cols = {k: [] for k in ("t", "leaked", "leaked_m0", "leaked_m2", "stretch",
-                            "local_stretch", "body_ymin")}
+    cols = {k: [] for k in ("t", "leaked", "leaked_m0", "leaked_m2", "past_rim",
+                            "floor_contact", "stretch", "local_stretch", "body_ymin")}
     geo, n_fluid = None, 0
     for frame in frames(run_dir):
         if geo is None:
-            geo = geometry(frame, sc.body[0].spacing)
+            geo = geometry(frame, sc.body[0].spacing, float(sc.domain.lo[-1]))
             n_fluid = int(np.count_nonzero(frame.phase == 0))
-        for key, v in zip(cols, (frame.t, *sample(frame, geo)), strict=True):
-            cols[key].append(v)
+        got = sample(frame, geo)
+        cols["t"].append(frame.t)
+        for key in cols:
+            if key != "t":
+                cols[key].append(got[key])
     diverged = None
     if info["status"] == "diverged":
         diverged = {"t": info["t"], "message": str(info["error"]).splitlines()[0]}
@@ -242,11 +273,15 @@ def summarise(r: dict) -> dict:
     t_breach, s_breach = first(frac > LEAK_LIMIT)
     within = reached <= r["design"]
     never_beyond = bool(within.all())
+    contact = np.asarray(r["floor_contact"], bool)
     if r["diverged"] is not None and never_beyond:
         design_frac = 1.0  # lost before the design stretch: counts as a miss
+    elif contact[within].any():
+        design_frac = math.nan  # on the floor: nothing could get below, undecidable
     else:
         design_frac = float(frac[within].max()) if within.any() else 0.0
     late = t >= t[-1] - 10.0 - 1e-9
+    t_floor = float(t[np.argmax(contact)]) if contact.any() else None
     return {"peak_stretch": float(stretch.max()), "peak_t": float(t[np.argmax(stretch)]),
             "peak_local": float(r["local_stretch"].max()),
             "lowest_body_y": float(r["body_ymin"].min()),
@@ -257,7 +292,17 @@ def summarise(r: dict) -> dict:
                                                - leaked))),
             "first_leak_t": t_leak, "first_leak_stretch": s_leak,
             "breach_t": t_breach, "breach_stretch": s_breach,
-            "design_frac": design_frac, "within_design": never_beyond}
+            "design_frac": design_frac, "within_design": never_beyond,
+            "max_past_rim": int(np.max(r["past_rim"])), "floor_contact_t": t_floor,
+            "verdict": verdict(design_frac, t_floor)}
+
+
+def verdict(design_frac: float, t_floor: float | None) -> str:
+    """held / leaked (more than LEAK_LIMIT up to the design stretch) / undecidable (the
+    membrane touched the floor, where no fluid can get below it)."""
+    if not np.isfinite(design_frac):
+        return f"undecidable (on the floor from t = {t_floor:g} s)"
+    return "held" if design_frac <= LEAK_LIMIT else "leaked"
 
 
 def targets(runs: dict, settings: list[dict], variant: str) -> list[dict]:
@@ -277,8 +322,8 @@ def targets(runs: dict, settings: list[dict], variant: str) -> list[dict]:
 
 def misses(rows: list[dict]) -> int:
     """How many target values miss their limits."""
-    return sum(int(r["t1"] > LEAK_LIMIT) + int(r["t2"] is not None and r["t2"] > RATIO_LIMIT)
-               for r in rows)
+    return sum(int(not r["t1"] <= LEAK_LIMIT)  # NaN (undecidable) misses
+               + int(r["t2"] is not None and r["t2"] > RATIO_LIMIT) for r in rows)
 
 
 def settings_of(quick: bool) -> list[dict]:
@@ -329,8 +374,8 @@ def measure(run_dir: Path, quick: bool) -> tuple[list, dict]:
                                        sum(runs[(label(s), v)]["max_frac"] for s in settings)))
     others = [v for v in cands if v != better]
     checks = []
-    leak_def = (f"leak: fluid > {MARGIN:g} m below the lowest body particle (any layer) in its "
-                f"{L_FLUID:g} m column; stretch: bottom-layer arc length / rest length")
+    leak_def = (f"leak: fluid > {MARGIN:g} m below the membrane's bottom layer (mesh "
+                "counter, past-rim apart); stretch: bottom-layer arc length / rest length")
     for i, (s, row) in enumerate(zip(settings, table[better], strict=True)):
         key = label(s)
         r, off = runs[(key, better)], runs[(key, "off")]

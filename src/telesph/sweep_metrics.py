@@ -22,11 +22,11 @@ from pathlib import Path
 import numpy as np
 
 from . import scenefile
-from .metrics import leaked_below_sheet
+from .metrics import SheetLeakCounter
 from .rundir import Frame, diagnostics, frames, run_info
 from .scene import Scene
 
-LEAK_MARGIN = 0.5  # a leak is this many fluid spacings below the sheet's lower envelope
+LEAK_MARGIN = 0.5  # a leak is this many fluid spacings below the sheet's bottom layer
 
 
 @dataclass
@@ -65,14 +65,20 @@ class RunData:
             sheets = [k + 1 for k, b in enumerate(self.scene.body) if b.shape == "sheet"]
             l = self.scene.spacing
             up = self.scene.dim - 1
+            counters = None
             for fr in self.frames:
                 x = fr.points[:, : self.scene.dim]
                 ph = np.asarray(fr.phase)
                 cols["t"].append(fr.t)
-                if sheets and (ph == 0).any():
-                    sheet = np.isin(ph, sheets)
-                    leaked = leaked_below_sheet(x[ph == 0], x[sheet], l, LEAK_MARGIN * l)
-                    cols["leaked"].append(float(leaked.sum()))
+                if sheets and (ph == 0).any() and "id" in fr.fields:
+                    if counters is None:  # the first frame: the sheets as built
+                        counters = [SheetLeakCounter(
+                            fr.fields["id"], ph, x, k, self.scene.body[k - 1].spacing,
+                            float(self.scene.domain.lo[-1]), LEAK_MARGIN * l, l, l)
+                            for k in sheets]
+                    cols["leaked"].append(float(sum(
+                        sum(len(a) for a in c.count(fr.fields["id"], ph, x)[:2])
+                        for c in counters)))
                 else:
                     cols["leaked"].append(math.nan)
                 for k in range(1, nbodies + 1):
