@@ -110,9 +110,14 @@ def test_no_import_cycles_in_the_package():
     assert not cycles(g), f"import cycles: {cycles(g)}"
 
 
+# the one exception: the body-model study runs the extremes map and the Fig. 3 scene as
+# two of its problems, with their own measurement (nothing imports it back)
+CROSS_STUDY = {"validation/body_models.py": {"benchmarks", "paper_figures"}}
+
+
 def test_no_study_imports_another():
     """validation, benchmarks and paper_figures share only telesph and refcodes (the
-    reference-code harness), which imports no study."""
+    reference-code harness), which imports no study; CROSS_STUDY lists the exception."""
     for path in (ROOT / "refcodes").rglob("*.py"):
         package = ".".join(path.relative_to(ROOT).with_suffix("").parts[:-1])
         studies = {m.split(".")[0] for m in imports_of(path, package)} & set(STUDIES)
@@ -121,4 +126,11 @@ def test_no_study_imports_another():
         for path in (ROOT / study).rglob("*.py"):
             package = ".".join(path.relative_to(ROOT).with_suffix("").parts[:-1])
             others = {m.split(".")[0] for m in imports_of(path, package)} & set(STUDIES)
-            assert others <= {study}, f"{path.relative_to(ROOT)} imports {others - {study}}"
+            allowed = {study} | CROSS_STUDY.get(path.relative_to(ROOT).as_posix(), set())
+            assert others <= allowed, f"{path.relative_to(ROOT)} imports {others - allowed}"
+    for study in STUDIES:  # and nothing imports the exceptions back
+        for path in (ROOT / study).rglob("*.py"):
+            package = ".".join(path.relative_to(ROOT).with_suffix("").parts[:-1])
+            back = {m for m in imports_of(path, package)
+                    if m.replace(".", "/") + ".py" in CROSS_STUDY}
+            assert not back, f"{path.relative_to(ROOT)} imports {back}"

@@ -22,7 +22,8 @@ its run directories alone:
   its sag (checked: ``clearance``). Target: the 3-layer membrane leaks at most
   :data:`LEAK_MAX`; the 1- and 2-layer numbers are reported.
 - ``extremes``: the map of ``benchmarks.extremes`` (k, d, nu, specific gravity 0.1-10,
-  stretch 1-5; adaptive and fixed dt) with the model's keys. Targets: no run ends
+  stretch 1-5; adaptive dt and fixed dt at :data:`EXTREMES_FACTORS` times the CFL estimate)
+  with the model's keys. Targets: no run ends
   non-finite; the adaptive dt completes every case some fixed dt below the CFL estimate
   completes; the peak kinetic energy of no completed run above :data:`KE_MAX` times that of
   its base case, the same case and dt with the model's conventional counterpart
@@ -73,6 +74,9 @@ RATIO_MAX = 0.1
 KE_MAX = 3.0
 HANG_FLOOR = -250.0
 HANG_LAYERS = (1, 2, 3)
+# fixed dt / CFL estimate of the extremes map here: benchmarks.extremes's without 0.25 (0.5
+# is below the estimate too; at d = 5e4 N s/m the 0.25 run alone is 550,000 steps)
+EXTREMES_FACTORS = (0.5, 1.0, 2.0, 4.0)
 SETTLED_M = 1.0  # a float has settled when its centre moves less than this over 4 s
 SINK_DEPTH = 5.0  # m, half the telescopic box's side: how far below its float it must sink
 
@@ -251,7 +255,7 @@ def extremes_problem(runner: Runner, keys: dict, quick: bool, cache: dict) -> di
     def points_of(k: dict) -> list[dict]:
         kid = keys_id(k)
         if kid not in cache:
-            factors = extremes.QUICK_FACTORS if quick else extremes.FACTORS
+            factors = extremes.QUICK_FACTORS if quick else EXTREMES_FACTORS
             sets = tuple(set_items(expand(k, 1)))
             cache[kid] = extremes.run_model(kid, runner.root / "extremes", quick, factors,
                                             0.3 if quick else None, sets=sets)[0]
