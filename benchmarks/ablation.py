@@ -2,14 +2,15 @@
 
 The same as
 
-    telesph sweep membrane_2d --grid body[0].ldens=body_fluid,off \\
+    telesph sweep membrane_2d --grid body[0].ldens=rest_volume_hybrid,off \\
         --grid body[0].layers=1,2,3 --out benchmarks/output/ablation_membrane
 
 through the Python API (:func:`telesph.sweep.run_sweep`): the 2D membrane of
 paper Fig. 2 as shipped (k = 2e5 N/m for every layer count, so fewer layers
-make a softer membrane), with L^dens in body-fluid pairs (the method) or off
-(the conventional model), crossed with 1, 2 and 3 layers; six runs to
-t = 40 s, in a process pool over the machine's cores. The sweep folder holds
+make a softer membrane), with L^dens as shipped (rest_volume_hybrid, the
+body default) or off (the conventional model; nothing else differs),
+crossed with 1, 2 and 3 layers; six runs to t = 40 s, in a process pool
+over the machine's cores. The sweep folder holds
 ``sweep.csv``, ``sweep.json`` (rows, grid, commit, machine), ``sweep.png``
 and ``sweep_series.png``; this study adds ``ablation.md``, the README's
 table. The run directories are rebuilt every time (a benchmark measures the
@@ -26,8 +27,8 @@ from pathlib import Path
 from telesph.sweep import run_sweep
 
 SCENE = "membrane_2d"
-GRID = {"body[0].ldens": ["body_fluid", "off"], "body[0].layers": [1, 2, 3]}
-QUICK_GRID = {"body[0].ldens": ["body_fluid", "off"], "body[0].layers": [1, 2]}
+GRID = {"body[0].ldens": ["rest_volume_hybrid", "off"], "body[0].layers": [1, 2, 3]}
+QUICK_GRID = {"body[0].ldens": ["rest_volume_hybrid", "off"], "body[0].layers": [1, 2]}
 # (column, heading, format, text for NaN)
 COLUMNS = (("body[0].ldens", "L^dens", "{}", "-"), ("body[0].layers", "layers", "{}", "-"),
            ("status", "status", "{}", "-"), ("leaked_peak", "peak leaked", "{:.0f}", "-"),
@@ -64,8 +65,8 @@ def run(out: Path, quick: bool) -> dict:
                     t_end=1.0 if quick else None)
     commits = sorted({str(r.get("commit")) for r in res.rows})
     text = (f"Sweep of `{SCENE}` ({len(res.rows)} runs, commit {', '.join(commits)}; "
-            f"leak: fluid more than half a fluid spacing below the membrane's lower "
-            f"envelope):\n\n" + markdown(res.rows))
+            f"leak: fluid more than half a fluid spacing below the membrane's bottom "
+            f"layer, telesph.metrics.SheetLeakCounter):\n\n" + markdown(res.rows))
     (folder / "ablation.md").write_text(text)
     print(text)
     return {"rows": res.rows, "table": str(res.table), "plot": str(res.plot)}

@@ -2,9 +2,10 @@
 
 Base case: ``benchmarks/scenes/extremes_box.toml`` (a small telescopic box
 dropped into a pool), mapped with each body model of :data:`MODELS`: the
-body defaults (L^dens ``body_fluid``, no body-body pressure) and the
-telescopic-box scene's (``rest_volume`` L^dens with body-body pressure, which
-the validation found the most accurate). One key at a time is moved from the base: the spring
+body defaults (L^dens ``rest_volume_hybrid``, no body-body pressure, the
+body-model study's choice, docs/body_models.md) and ``rest_volume`` L^dens
+with body-body pressure (the telescopic-box scenes' model until that study,
+which runs away for heavy bodies). One key at a time is moved from the base: the spring
 coefficient k over four decades, the damper d and the viscosity from zero to
 very high, the specific gravity from 0.1 to 10, and the peak stretch from 1
 to 5 (a strain actuation that expands the box to that size, ramped over a
@@ -57,8 +58,9 @@ QUICK_CASES = [("stretch", 5.0)]
 QUICK_FACTORS = (0.5, 4.0)
 # body model name -> (description, the --set items that select it on the base scene)
 MODELS = {
-    "defaults": ("body defaults: L^dens body_fluid, no body-body pressure", ()),
-    "rest_volume": ("rest-volume L^dens + body-body pressure (the telescopic box's)",
+    "defaults": ("body defaults: L^dens rest_volume_hybrid, no body-body pressure", ()),
+    "rest_volume": ("rest-volume L^dens + body-body pressure (the telescopic box's until "
+                    "the body-model study)",
                     ("body[0].ldens='rest_volume'", "body[0].body_pressure=true")),
 }
 OUTCOME_COLOURS = {"completed": "#4caf50", "diverged": "#ff9800", "silent": "#d32f2f",

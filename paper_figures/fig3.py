@@ -9,7 +9,7 @@ with its lowest and highest particle and the free-surface height, the box's
 area relative to rest (2D), and its tilt; then snapshots at the eight
 moments.
 
-Full: ``telescopic_box_2d`` as shipped (50 s). Quick: the same scene at twice
+Full: ``telescopic_box_2d`` as shipped (88 s). Quick: the same scene at twice
 the spacings (a quarter of the particles, double time step) with a stretched
 schedule (see ``QUICK_SETS`` and the caption). The 3D companion
 (``telescopic_box_3d``) is not run here: at about 10 s of wall time per
@@ -84,10 +84,14 @@ Parameters that differ from the paper, and why (from the scene file's header):
 - 2D, not the paper's 3D box (the 3D companion, telescopic_box_3d, is not run for this
   figure: about 10 s of wall time per simulated second on 2 cores, and its phases after
   t = 17.5 s have never been run).
-- Cubic spline kernel at h = 2 l, rest-volume density summation, the L^dens variant
-  "rest_volume" with body-body pressure (METHOD.md 7.6 b): with the paper's poly6/spiky at
-  1.5 l and mass summation the squeezed box keeps nearly its rest buoyancy (the fluid
-  pushed up with about 1.8x Archimedes' force) and never sinks.
+- The body model and fluid keys are the defaults (docs/body_models.md, docs/defaults.md):
+  L^dens "rest_volume_hybrid" without body-body pressure, rest-volume summation, cubic
+  spline at h = 2 l, Tait, artificial viscosity 0.5. With the paper's poly6/spiky at 1.5 l
+  and mass summation the squeezed box keeps nearly its rest buoyancy (the fluid pushed up
+  with about 1.8x Archimedes' force) and never sinks.
+- The schedule leaves the box 20 s to settle before the squeeze and 26 s to recover
+  before the inflation (the body-model study: squeezed at 8 s and inflated at 30 s, the
+  float had not settled and the inflated box had not yet risen above its float).
 - nu = 1.5 m^2/s (the 2D prototype's), c = 190 m/s (10 sqrt(2 g D)); the paper gives neither.
 - k = 4e5 N/m, d = 2000 N s/m instead of the paper's k = 10 N/m, d = 15 N s/m, which cannot
   hold the box's shape against the water pressure (up to 1.8e5 Pa) in the paper's units

@@ -30,13 +30,15 @@ TINY = (TINY_BARE
         .replace("[solver]\n", '[solver]\nkernel = "muller"\nsupport_ratio = 1.5\n'
                  'density = "mass"\n'))
 
-# A small box body to append to TINY.
+# A small box body to append to TINY (mass summation, so not the default L^dens variant,
+# which needs volume summation).
 BODY = """
 [[body]]
 shape = "box"
 spacing = 0.02
 lo = [0.4, 0.1]
 hi = [0.5, 0.2]
+ldens = "body_fluid"
 """
 
 

@@ -41,14 +41,14 @@ def test_ablation_quick_table(tmp_path):
     with open(folder / "sweep.csv") as f:
         rows = list(csv.DictReader(f))
     assert {(r["body[0].ldens"], r["body[0].layers"]) for r in rows} == {
-        (a, b) for a in ("body_fluid", "off") for b in ("1", "2")}
+        (a, b) for a in ("rest_volume_hybrid", "off") for b in ("1", "2")}
     for r in rows:
         assert r["status"] == "completed"
         assert float(r["leaked_peak"]) >= float(r["leaked_final"]) >= 0
         z_min, z_final = float(r["body1_com_z_min"]), float(r["body1_com_z_final"])
         assert math.isfinite(z_final) and z_min <= z_final
     table = (folder / "ablation.md").read_text()
-    assert table.count("| body_fluid |") == 2 and table.count("| off |") == 2
+    assert table.count("| rest_volume_hybrid |") == 2 and table.count("| off |") == 2
     assert (folder / "sweep.png").stat().st_size > 0
 
 

@@ -109,7 +109,7 @@ def test_damped_body_loses_energy():
 @pytest.mark.parametrize("dim", [2, 3])
 def test_ldens_is_one_unstretched_and_inverse_power_of_uniform_scale(dim):
     n = 6 if dim == 2 else 4
-    sc = body_scene(dim, [square(dim, n, h_spr=2.1)])
+    sc = body_scene(dim, [square(dim, n, h_spr=2.1, ldens="body_fluid")])
     sc.material.eos = "linear"  # the pressures below are checked against p = c^2 (rho - rho0)
     sim = Simulation(sc)
     P = sim.particles
@@ -147,6 +147,23 @@ def test_ldens_variants_move_the_right_thresholds(variant, lower_f, lower_b, low
     assert np.allclose(P["rho0"], L * base if lower_f else base)
     assert np.allclose(P["rho0_bb"], L * base if lower_b else base)
     assert np.allclose(P["vol"], P["m"] / (L * base if lower_v else base))
+
+
+@pytest.mark.parametrize("scale", [1.4, 0.8])
+def test_hybrid_scales_the_rest_volume_only_where_compressed(scale):
+    """rest_volume_hybrid: stretched (L^dens < 1) the rest volume stays and the threshold
+    toward fluid falls (as body_fluid); compressed (L^dens > 1) both follow L^dens (as
+    rest_volume)."""
+    sim = Simulation(body_scene(2, [square(2, 6, ldens="rest_volume_hybrid")],
+                                density="volume"))
+    P = sim.particles
+    P["x"][:, :2] = scale * P.x[:, :2].copy()
+    sim.compute_forces()
+    L, base = P["ldens"], P["rho0_base"]
+    assert np.allclose(L, 1 / scale**2)
+    assert np.allclose(P["rho0"], L * base) and np.allclose(P["rho0_bb"], L * base)
+    assert np.allclose(P["vol"], P["m"] / (base * np.maximum(L, 1.0)))
+    assert (L < 1).all() if scale > 1 else (L > 1).all()
 
 
 def box_in_water(ldens, steps=60):

@@ -6,7 +6,7 @@ import io
 import tomllib
 
 import pytest
-from conftest import BODY
+from conftest import BODY as TINY_BODY
 from conftest import TINY_BARE as TINY  # no fluid keys: the profile fills them all
 
 from telesph import Simulation, profiles, scenefile
@@ -17,6 +17,7 @@ PAPER_VALUES = {"solver.kernel": "muller", "solver.support_ratio": 1.5,
                 "solver.pressure_force": "paper", "solver.density": "mass",
                 "material.eos": "linear", "walls.model": "clamp",
                 "material.artificial_viscosity": 0.0}
+BODY = TINY_BODY.replace('ldens = "body_fluid"\n', "")  # no body keys: the profile fills them
 SECOND_BODY = BODY.replace("[0.4, 0.1]", "[0.6, 0.1]").replace("[0.5, 0.2]", "[0.7, 0.2]")
 
 

@@ -77,7 +77,7 @@ HANG_LAYERS = (1, 2, 3)
 # fixed dt / CFL estimate of the extremes map here: benchmarks.extremes's without 0.25 (0.5
 # is below the estimate too; at d = 5e4 N s/m the 0.25 run alone is 550,000 steps)
 EXTREMES_FACTORS = (0.5, 1.0, 2.0, 4.0)
-SETTLED_M = 1.0  # a float has settled when its centre moves less than this over 4 s
+SETTLED_M = 0.5  # a float has settled when its centre moves less than this over 4 s
 SINK_DEPTH = 5.0  # m, half the telescopic box's side: how far below its float it must sink
 
 # the validated fluid defaults, which the body scenes' files still pin otherwise
@@ -86,6 +86,11 @@ FLUID = {"solver.kernel": "cubic_spline", "solver.support_ratio": 2.0,
          "material.artificial_viscosity": 0.5}
 # name -> (keys, what it is); "body.X" means key X of every body
 MODELS: dict[str, tuple[dict, str]] = {
+    "rest_volume_hybrid": ({"solver.density": "volume", "body.ldens": "rest_volume_hybrid",
+                            "body.body_pressure": False},
+                           "designed here: the rest volume / L^dens where compressed (as "
+                           "rest_volume), the threshold alone lowered where stretched (as "
+                           "volume_body_fluid); no body-body pressure"),
     "rest_volume": ({"solver.density": "volume", "body.ldens": "rest_volume",
                      "body.body_pressure": False},
                     "volume summation, rest volume / L^dens in every density sum, no "
@@ -326,8 +331,8 @@ def story_checks(numbers: dict) -> dict:
                 low["com_height_m"] - pre["com_height_m"], -SINK_DEPTH),
             "recovers once released: -centre's speed (m/s)": _check(
                 -speeds["rising, released"], 0.0),
-            "rides higher inflated: float centre - inflated centre (m)": _check(
-                pre["com_height_m"] - infl["com_height_m"], 0.0),
+            "rides higher inflated: higher float centre - inflated centre (m)": _check(
+                max(pre["com_height_m"], final["com_height_m"]) - infl["com_height_m"], 0.0),
             "floats settled again: centre's range over 4 s (m)": _check(spread(final),
                                                                         SETTLED_M),
             "floats again: depth of the centre below the surface (m)": _check(
@@ -379,6 +384,62 @@ def summary(result: dict) -> dict:
     misses = sum(not c["passed"] for c in checks)
     return {"passed": misses == 0, "misses": misses, "checks": len(checks),
             "worst_ratio": max(ratios, default=0.0)}
+
+
+def save_part(path: Path, result: dict, prov: dict) -> None:
+    """A model's results file: its problems, each with the provenance of its run; problems
+    of an earlier file that this run did not run are kept."""
+    part = json.loads(path.read_text()) if path.exists() else {"keys": result["keys"],
+                                                               "problems": {}}
+    if part["keys"] != result["keys"]:
+        part = {"keys": result["keys"], "problems": {}}
+    part["about"] = result["about"]
+    for name, r in result["problems"].items():
+        part["problems"][name] = {"provenance": prov, "result": r}
+    write_json(path, part)
+
+
+def assemble(folders: list[Path], models: list[str]) -> tuple[dict, dict]:
+    """Every model's problems from its files in ``folders`` (the newest run of each
+    problem), and the commit each problem ran at; refuses a problem whose models ran at
+    different commits."""
+    results, by_problem = {}, {}
+    for m in models:
+        res = None
+        for folder in folders:
+            path = Path(folder) / f"{m}.json"
+            if not path.exists():
+                continue
+            part = json.loads(path.read_text())
+            if "result" in part:  # one run's file: every problem with that run's provenance
+                part = {**part["result"], "problems": {
+                    k: {"provenance": part["provenance"], "result": r}
+                    for k, r in part["result"]["problems"].items()}}
+            if res is None:
+                res = {"keys": part["keys"], "about": part["about"], "problems": {}}
+            for name, r in part["problems"].items():
+                old = res["problems"].get(name)
+                if old is None or r["provenance"]["created_utc"] > old["provenance"][
+                        "created_utc"]:
+                    res["problems"][name] = r
+        if res is None:
+            raise SystemExit(f"{m}: no results in {', '.join(map(str, folders))}")
+        for name, r in res["problems"].items():
+            by_problem.setdefault(name, set()).add(r["provenance"]["commit"])
+        res["problems"] = {k: res["problems"][k]["result"] for k in PROBLEMS
+                           if k in res["problems"]}
+        results[m] = res
+    mixed = {p: sorted(c) for p, c in by_problem.items() if len(c) > 1}
+    if mixed:
+        raise SystemExit(f"problems whose models ran at different commits: {mixed}; run them "
+                         "again at one")
+    return results, {p: next(iter(c)) for p, c in by_problem.items()}
+
+
+def best(results: dict) -> str:
+    """The model with the fewest misses, then the smallest worst value / tolerance."""
+    return min(results, key=lambda n: (summary(results[n])["misses"],
+                                       summary(results[n])["worst_ratio"]))
 
 
 def choose(results: dict) -> str | None:
@@ -496,9 +557,57 @@ def plot(doc: dict, path: Path) -> None:
     plt.close(fig)
 
 
+DOCS = Path(__file__).resolve().parent.parent / "docs" / "body_models.md"
+
+
+def docs_page(doc: dict, figure: str) -> str:
+    """docs/body_models.md: the problems, the rule, the choice and the table."""
+    prov = doc["provenance"]
+    commits = doc.get("commits", {})
+    ran = "; ".join(f"{p}: {c}" for p, c in commits.items()) or prov["commit"]
+    chosen = doc["chosen"]
+    choice = (f"**{chosen}**, the best of the {len(doc['models'])} models run" if chosen else
+              "none: no model met every target; the fewest misses (then the smallest worst "
+              f"value / tolerance) is **{doc['best']}**")
+    lines = [
+        "# The body models",
+        "",
+        "Generated by `python -m validation.body_models` from "
+        "`validation/output/body_models.json` (commits by problem: " + ran + "; "
+        f"{prov['machine']['cpu_model']} with {prov['machine']['cpu_usable']} usable cores); "
+        "do not edit by hand.",
+        "",
+        "Every candidate body model (the density summation, where L^dens acts, body-body "
+        "pressure; the fluid keys are the validated defaults) through the same problems: "
+        "Archimedes (a) buoyant force on a pinned box and (b) draft of a floating box within "
+        f"{ARCH_TOL:g}, (c) the sink threshold of a contracted box within {SINK_TOL:g} of "
+        "sqrt(0.7); every penetration setting of `validation/penetration.py` with the model "
+        f"and its baseline with `ldens = \"off\"` (nothing else changed): at most "
+        f"{LEAK_MAX:.1%} leaked up to the design stretch, and at most {RATIO_MAX:g} x the "
+        f"baseline's largest leak where it leaks more than {OFF_LEAKS:.0%}; the shipped "
+        f"membrane with 1, 2 and 3 layers hanging free (floor at {HANG_FLOOR:g} m), the "
+        f"3-layer one at most {LEAK_MAX:.1%} leaked; the extremes map of "
+        "`benchmarks/extremes.py` (no run non-finite, the adaptive dt completes what a "
+        f"fixed dt below the CFL estimate completes, peak kinetic energy at most {KE_MAX:g} x "
+        "that of the same case with the model's conventional counterpart); the Fig. 3 story "
+        "on the shipped `telescopic_box_2d`.",
+        "",
+        f"Rule: the model meeting every target; several: the smallest worst value / "
+        f"tolerance. Chosen: {choice}.",
+        "",
+        table(doc),
+        f"![body-model study]({figure})",
+        "",
+    ]
+    return "\n".join(lines)
+
+
 def write_outputs(doc: dict, out: Path, stem: str) -> None:
+    """The table, the figure and (the full study in the default folder) docs/body_models.md."""
     (out / f"{stem}.md").write_text(table(doc))
     plot(doc, out / f"{stem}.png")
+    if not doc["quick"] and out.resolve() == DEFAULT_OUT.resolve():
+        DOCS.write_text(docs_page(doc, f"../validation/output/{stem}.png"))
     print(table(doc))
 
 
@@ -514,6 +623,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--assemble", action="store_true", help="run nothing: build the "
                         "results from the models' files in OUT/body_models_parts (written "
                         "by runs of --models in separate processes)")
+    parser.add_argument("--parts", nargs="*", type=Path, default=[], help="more folders of "
+                        "models' files to assemble from (another --out's body_models_parts)")
     parser.add_argument("--render", action="store_true", help="run nothing: write the table "
                         "and figure again from OUT/body_models.json")
     args = parser.parse_args(argv)
@@ -534,22 +645,15 @@ def main(argv: list[str] | None = None) -> int:
     if not args.assemble:
         for m in args.models:
             res = run_model(m, args.out, args.quick, args.problems, cache, not args.reuse)
-            write_json(parts / f"{m}.json", {"provenance": prov, "result": res})
-    results, provs = {}, {}
-    for m in args.models:
-        part = json.loads((parts / f"{m}.json").read_text())
-        results[m], provs[m] = part["result"], part["provenance"]
-    commits = {p["commit"] for p in provs.values()}
-    if len(commits) > 1:
-        raise SystemExit(f"{parts}: the models ran at different commits {sorted(commits)}; "
-                         "run them again at one")
-    prov = next(iter(provs.values()))
+            save_part(parts / f"{m}.json", res, prov)
+    results, commits = assemble([parts, *args.parts], args.models)
+    prov = {**prov, "commit": "; ".join(sorted(set(commits.values())))}
     chosen = choose(results)
     doc = {"study": NAME, "quick": args.quick, "provenance": prov, "problems": args.problems,
            "targets": {"ARCH_TOL": ARCH_TOL, "SINK_TOL": SINK_TOL, "LEAK_MAX": LEAK_MAX,
                        "OFF_LEAKS": OFF_LEAKS, "RATIO_MAX": RATIO_MAX, "KE_MAX": KE_MAX,
                        "SETTLED_M": SETTLED_M},
-           "fluid": FLUID, "chosen": chosen,
+           "fluid": FLUID, "chosen": chosen, "best": best(results), "commits": commits,
            "summary": {m: summary(r) for m, r in results.items()}, "models": results}
     write_json(args.out / f"{stem}.json", doc)
     write_outputs(doc, args.out, stem)

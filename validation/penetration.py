@@ -2,22 +2,13 @@
 
 The paper's Fig. 2 scene (``membrane_2d``: 2D, fluid spacing l = 1 m, 600
 fluid particles poured on a pinned-rim sheet, gravity ramped to 6 m/s^2
-over 20 s, run to 40 s) with three treatments of the stretch-lowered
-threshold (METHOD.md section 7 item 6):
-
-- ``off``: the conventional model (no L^dens, no body-body SPH pressure,
-  as the scene ships);
-- ``literal``: L^dens lowers the threshold in every SPH pair, body-body
-  pairs included, so body-body pressure is switched on
-  (``body_pressure = true``). With body-body pressure off the literal
-  variant is bitwise the body-fluid one (measured: identical positions at
-  t = 8 s), so it would not be a separate variant;
-- ``body_fluid``: L^dens in body-fluid pairs only, no body-body pressure
-  (the scene's default);
-- ``rest_volume``: rest-volume density summation (``solver.density =
-  "volume"``) with the rest volume of a body particle divided by L^dens in
-  every density sum, body-body pressure on (METHOD.md 7.6 b; the variant
-  that gave the Archimedes case its sink threshold).
+over 20 s, run to 40 s), as shipped (the body default: L^dens
+``rest_volume_hybrid`` without body-body pressure, rest-volume summation) and with
+``body[0].ldens = "off"`` (the conventional mass-spring model), which
+differs from it in that key alone. Which body model ships was chosen by
+the body-model study (``python -m validation.body_models``,
+docs/body_models.md), which runs these settings for every candidate model
+and its own L^dens-off baseline; this case checks the shipped one.
 
 Settings (layers, body spacing l_b in m, spring coefficient k in N/m;
 d = 3000 N s/m, h_spr = 2.1 l_b throughout): a stretch sweep at the paper's
@@ -62,40 +53,27 @@ fraction, the first leak (first sample with a leaked particle) and the
 first breach (more than 0.1 % leaked), each as the running maximum of the
 stretch at that sample, and the change of the count over the last 10 s.
 
-Targets (checked, for the better of ``literal`` and ``body_fluid``, picked
-from the data: fewer settings missing a target, then the smaller summed
-leaked fraction; the other one's values are in the notes):
+Targets, for the shipped model (``default``):
 
 1. in every setting, at most 0.1 % of the fluid leaked in the samples
    taken while the running maximum of the stretch is at most the design
-   stretch l / l_b (a run that diverged before that counts as 100 %);
+   stretch l / l_b (a run that diverged before that counts as 100 %, one
+   that touched the floor is undecidable and misses);
 2. in every setting where ``off`` leaks more than 1 % of the fluid, the
-   better variant's largest leaked count at most 0.1 x that of ``off``,
+   shipped model's largest leaked count at most 0.1 x that of ``off``,
    whatever stretch it reached (``series["targets"]`` flags the settings
    where it went beyond the design stretch: there METHOD.md section 8
-   expects L^dens only to delay the breach, and k = 1e5 shows it).
+   expects L^dens only to delay the breach).
 
-Measured (threads = 1): ``rest_volume`` is the better variant and meets both
-targets in all 9 settings: not one particle leaked in any run, up to a peak
-stretch of 3.81 (k = 1e5, where ``off`` lost 442 of 600). ``body_fluid``
-meets target 1 in all 9 and target 2 in 4 of the 5 where ``off`` leaks: no
-leak up to a peak stretch of 2.59 (the shipped scene: 0 against 75 of 600
-for ``off``), first leak at 2.97, past the design stretch 2 (k = 1e5: 37 %
-against 74 %, ratio 0.50). ``literal`` stretches further at the same k
-(body-body pressure self-pressurises the stretched sheet), seeps 1-3
-particles from stretch 1.89 (0.17 % at k = 5e5, under the design stretch)
-and diverged with 2 layers (t = 9.4 s). ``off`` breached at stretch 1.12
-with 1 layer (93 % drained), 1.81 with 2 (1.3 %), 2.57-2.74 with 3, and 1.79
-at l_b = 1/3, well under that ratio's design stretch 3; at l_b = 0.75 it
-held up to 1.59, past its design stretch 1.33. So the design stretch does
-not mark where the conventional membrane fails. A breaching run is chaotic:
-an unrelated recompile of the spring kernel moved ``off`` at k = 2e5 from 66
-to 75 leaked particles; zero counts stayed zero.
+Until the body-model study the case ran three L^dens variants and checked
+the better of two after the fact, against an ``off`` baseline that also
+differed in the density summation and body-body pressure; the numbers of
+every model now come from that study's results file.
 
 Runs that diverge (a particle passes the sound speed) are kept up to the
 last good sample and flagged. ``--quick``: 1 layer at k = 2e6 only, ``off``
-and ``body_fluid``, ramp 8 s, to 16 s; it checks both targets and that
-``body_fluid`` leaks no more than ``off``.
+and ``default``, ramp 8 s, to 16 s; it checks both targets and that
+``default`` leaks no more than ``off``.
 
 Each run (:func:`runs`; its scene :func:`scene`) goes through
 ``telesph.runner.Run`` into ``DIR/runs/penetration/NAME`` and is measured from
@@ -129,13 +107,12 @@ RIM_RADIUS = L_FLUID  # below the membrane this close to its pinned rim: past th
 FLOOR = -80.0  # domain floor, m (the scene's is 0)
 SAMPLE = 0.5  # sampling interval, s
 LEAK_LIMIT = 0.001  # target 1: largest leaked fraction up to the design stretch
-RATIO_LIMIT = 0.1  # target 2: better / off leaked counts
+RATIO_LIMIT = 0.1  # target 2: shipped model / off leaked counts
 OFF_LEAKS = 0.01  # target 2 applies where off leaks more than this fraction
-# name -> (body.ldens, body.body_pressure, solver.density)
-VARIANTS = {"off": ("off", False, "mass"), "literal": ("literal", True, "mass"),
-            "body_fluid": ("body_fluid", False, "mass"),
-            "rest_volume": ("rest_volume", True, "volume")}
-CANDIDATES = ("literal", "body_fluid", "rest_volume")
+# name -> (--set overrides of the shipped scene, what it is)
+VARIANTS = {"default": ({}, "as shipped: the body default (rest_volume_hybrid L^dens)"),
+            "off": ({"body[0].ldens": "off"}, "L^dens off (conventional), nothing else")}
+CANDIDATE = "default"
 
 # group, layers, body spacing l_b (m), spring coefficient k (N/m)
 SETTINGS = [("stretch", 3, 0.5, 1e6), ("stretch", 3, 0.5, 5e5), ("stretch", 3, 0.5, 3e5),
@@ -152,7 +129,7 @@ def label(s: dict) -> str:
 
 
 def scene(quick: bool, layers: int | None = None, spacing: float | None = None,
-          k: float | None = None, variant: str = "body_fluid", group: str | None = None,
+          k: float | None = None, variant: str = CANDIDATE, group: str | None = None,
           sets=None):
     """The membrane scene of one setting (``layers``, body spacing ``spacing`` m, spring
     coefficient ``k`` N/m; by default the mode's first setting) and variant (a key of
@@ -166,13 +143,11 @@ def scene(quick: bool, layers: int | None = None, spacing: float | None = None,
                           first["spacing"] if spacing is None else spacing,
                           first["k"] if k is None else k)
     ramp, t_end = (8.0, 16.0) if quick else (20.0, 40.0)
-    ldens, body_pressure, density = VARIANTS[variant]
     keys = ["solver.threads=1", f"domain.lo=[0.0, {FLOOR}]", f"gravity_ramp={ramp}",
             f"solver.t_end={t_end}", f"body[0].k={k!r}", f"body[0].layers={layers}",
-            f"body[0].spacing={spacing!r}", f'body[0].ldens="{ldens}"',
-            f"body[0].body_pressure={str(body_pressure).lower()}", f'solver.density="{density}"',
-            f"output.frame_interval={SAMPLE}", 'output.fields=["phase", "id"]']
-    return scenefile.load(SCENE, keys + set_items(sets))
+            f"body[0].spacing={spacing!r}", f"output.frame_interval={SAMPLE}",
+            'output.fields=["phase", "id"]']
+    return scenefile.load(SCENE, keys + set_items(VARIANTS[variant][0]) + set_items(sets))
 
 
 def geometry(first: Frame, spacing: float, floor: float) -> dict:
@@ -334,7 +309,7 @@ def settings_of(quick: bool) -> list[dict]:
 
 def variant_names(quick: bool) -> tuple[str, ...]:
     """The variants of the mode."""
-    return ("off", "body_fluid") if quick else tuple(VARIANTS)
+    return tuple(VARIANTS)
 
 
 def dir_name(s: dict, variant: str) -> str:
@@ -360,7 +335,7 @@ def run(out, quick: bool) -> tuple[list, dict]:
 
 def measure(run_dir: Path, quick: bool) -> tuple[list, dict]:
     """Every setting and variant from the case's folder of run directories (one per entry
-    of :func:`runs`); checks on the better L^dens variant."""
+    of :func:`runs`); checks on the shipped model against L^dens off."""
     ramp, t_end = (8.0, 16.0) if quick else (20.0, 40.0)
     names = variant_names(quick)
     settings = settings_of(quick)
@@ -368,43 +343,38 @@ def measure(run_dir: Path, quick: bool) -> tuple[list, dict]:
     for s in settings:
         for v in names:
             runs[(label(s), v)] = measure_run(Path(run_dir) / dir_name(s, v))
-    cands = [v for v in CANDIDATES if v in names]
-    table = {v: targets(runs, settings, v) for v in cands}
-    better = min(cands, key=lambda v: (misses(table[v]),
-                                       sum(runs[(label(s), v)]["max_frac"] for s in settings)))
-    others = [v for v in cands if v != better]
+    table = {CANDIDATE: targets(runs, settings, CANDIDATE)}
     checks = []
     leak_def = (f"leak: fluid > {MARGIN:g} m below the membrane's bottom layer (mesh "
                 "counter, past-rim apart); stretch: bottom-layer arc length / rest length")
-    for i, (s, row) in enumerate(zip(settings, table[better], strict=True)):
+    for s, row in zip(settings, table[CANDIDATE], strict=True):
         key = label(s)
-        r, off = runs[(key, better)], runs[(key, "off")]
-        params = {**s, "variant": better, "design_stretch": r["design"],
+        r, off = runs[(key, CANDIDATE)], runs[(key, "off")]
+        params = {**s, "variant": CANDIDATE, "design_stretch": r["design"],
                   "peak_stretch": r["peak_stretch"], "n_fluid": r["n_fluid"],
-                  "off_max_frac": off["max_frac"], "wall_s": r["wall_s"]}
+                  "off_max_frac": off["max_frac"], "past_rim": r["max_past_rim"],
+                  "verdict": r["verdict"], "wall_s": r["wall_s"]}
         note = f"{leak_def}; up to stretch {r['design']:.3g}"
-        note += "".join(f"; {v}: {table[v][i]['t1']:.4g}" for v in others)
         if r["diverged"] is not None:
             note += f"; diverged at t = {r['diverged']['t']:.2f} s"
-        checks.append(at_most(NAME, f"{key}: {better} leaked frac to design stretch",
-                              row["t1"], LEAK_LIMIT, note=note, params=params))
+        checks.append(at_most(NAME, f"{key}: leaked frac to design stretch", row["t1"],
+                              LEAK_LIMIT, note=note, params=params))
         if row["t2"] is not None:
-            note = (f"{leak_def}; off leaks {off['max_leaked']} of {off['n_fluid']}, {better} "
-                    f"{r['max_leaked']}")
-            note += "".join(f"; {v}: {table[v][i]['t2']}" for v in others)
+            note = (f"{leak_def}; off leaks {off['max_leaked']} of {off['n_fluid']}, "
+                    f"{CANDIDATE} {r['max_leaked']}")
             if row["beyond_design"]:
-                note += (f"; {better} stretched to {r['peak_stretch']:.3g}, beyond the design "
+                note += (f"; stretched to {r['peak_stretch']:.3g}, beyond the design "
                          f"stretch {r['design']:.3g}")
-            checks.append(at_most(NAME, f"{key}: {better} / off leaked count", row["t2"],
+            checks.append(at_most(NAME, f"{key}: leaked / off leaked count", row["t2"],
                                   RATIO_LIMIT, note=note, params=params))
     if quick:
         s = settings[0]
-        bf, off = runs[(label(s), "body_fluid")], runs[(label(s), "off")]
-        checks.append(at_most(NAME, f"{label(s)}: body_fluid - off largest leaked count",
-                              bf["max_leaked"] - off["max_leaked"], 0.0, note=leak_def,
+        mine, off = runs[(label(s), CANDIDATE)], runs[(label(s), "off")]
+        checks.append(at_most(NAME, f"{label(s)}: {CANDIDATE} - off largest leaked count",
+                              mine["max_leaked"] - off["max_leaked"], 0.0, note=leak_def,
                               params={**s, "off": off["max_leaked"],
-                                      "body_fluid": bf["max_leaked"]}))
-    series = {"runs": list(runs.values()), "better": better, "targets": table,
+                                      CANDIDATE: mine["max_leaked"]}))
+    series = {"runs": list(runs.values()), "checked": CANDIDATE, "targets": table,
               "settings": settings, "margin_m": MARGIN, "floor_m": FLOOR, "ramp_s": ramp,
               "t_end_s": t_end, "quick": quick, "paper_k": PAPER_K,
               "particles": sum(r["n_fluid"] for r in runs.values()),
@@ -412,9 +382,8 @@ def measure(run_dir: Path, quick: bool) -> tuple[list, dict]:
     return checks, series
 
 
-STYLE = {"off": ("C3", "o", "off (conventional)"), "literal": ("C0", "s", "literal, body pressure"),
-         "body_fluid": ("C2", "^", "body-fluid"),
-         "rest_volume": ("C1", "D", "rest volume (volume summation), body pressure")}
+STYLE = {"off": ("C3", "o", "L^dens off (conventional)"),
+         "default": ("C1", "D", "as shipped (rest_volume_hybrid L^dens)")}
 
 
 def plot(series: dict, path) -> None:

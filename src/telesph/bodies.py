@@ -23,9 +23,11 @@ from numba import njit, prange
 from .parallel import parallel_kernel
 
 # body.ldens: variant -> (lower the threshold toward fluid, toward bodies, scale the rest
-# volume by 1/L), the switches lens_density takes per phase
+# volume by 1/L), the switches lens_density takes per phase; a rest-volume switch of 2
+# scales it by 1/max(L, 1), only where the body is compressed (rest_volume_hybrid: where
+# it is stretched the volume stays and the lowered threshold alone acts, as body_fluid)
 LDENS_EFFECT = {"body_fluid": (1, 0, 0), "off": (0, 0, 0), "literal": (1, 1, 0),
-                "rest_volume": (1, 1, 1)}
+                "rest_volume": (1, 1, 1), "rest_volume_hybrid": (1, 1, 2)}
 DAMPER_RATES = ("upwind", "exact")  # body.damper: spring_forces' exact_rate 0 / 1
 SPRING_RADIUS_OF = ("body", "fluid")  # body.h_spr_of: see spring_radius_of
 
@@ -119,7 +121,8 @@ def lens_density(x, m, rho0_base, phase, pid, n, slot, spr_start, spr_other, spr
     L^leng = sum_q (r0/r) W_lens / sum_q W_lens with W_lens = 1/r0, i.e.
     sum_q 1/r / sum_q 1/r0; L^dens = (L^leng)^dim. Then, by the body's
     variant, rho0 (toward fluid) and rho0_bb (toward bodies) become
-    L^dens rho0_base, and the rest volume m / rho0_base becomes that over L^dens.
+    L^dens rho0_base, and the rest volume m / rho0_base becomes that over L^dens
+    (``lower_v`` 1) or over max(L^dens, 1) (2: only where compressed).
     """
     nrow = spr_start.size - 1
     for i in prange(n):
@@ -140,7 +143,12 @@ def lens_density(x, m, rho0_base, phase, pid, n, slot, spr_start, spr_other, spr
         base = rho0_base[i]
         rho0[i] = base * L if lower_f[b] else base
         rho0_bb[i] = base * L if lower_b[b] else base
-        vol[i] = m[i] / (base * L if lower_v[b] else base)
+        if lower_v[b] == 1:
+            vol[i] = m[i] / (base * L)
+        elif lower_v[b] == 2:
+            vol[i] = m[i] / (base * max(L, 1.0))
+        else:
+            vol[i] = m[i] / base
 
 
 @njit(inline="always", cache=True)

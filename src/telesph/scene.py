@@ -199,10 +199,16 @@ class Body:
                         choices=SPRING_RADIUS_OF)
     damper: str = key("upwind", doc="length change: upwind (the paper's predicted length) or "
                       "exact ((v_q - v_i) . r_hat)", choices=DAMPER_RATES)
-    ldens: str = key("body_fluid", doc="where the stretch-lowered threshold acts: body_fluid "
-                     "(body-fluid pairs), literal (all pairs), rest_volume (rest volume / L in "
-                     "every density sum; needs solver.density = volume), off (conventional "
-                     "mass-spring model)", choices=tuple(LDENS_EFFECT))
+    ldens: str = key("rest_volume_hybrid", doc="where the stretch-lowered threshold acts: "
+                     "rest_volume_hybrid (the validated body model, docs/body_models.md: "
+                     "where compressed, L^dens > 1, the rest volume of a body particle / "
+                     "L^dens in every density sum; where stretched the threshold toward "
+                     "fluid alone lowered by L^dens; needs solver.density = volume), "
+                     "rest_volume (the rest volume / L^dens everywhere, the threshold "
+                     "toward fluid lowered; needs solver.density = volume), body_fluid "
+                     "(the threshold lowered in body-fluid "
+                     "pairs only), literal (in all pairs; needs body_pressure), off (the "
+                     "conventional mass-spring model)", choices=tuple(LDENS_EFFECT))
     body_pressure: bool = key(False, doc="SPH pressure between body particles")
     collisions: bool = key(True, doc="body particles not joined by a spring collide")
     pin: str = key("none", doc="pinned particles: none, rim (sheet, cap), region (pin_lo, "

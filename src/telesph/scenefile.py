@@ -435,9 +435,11 @@ def _check_bodies(scene: Scene) -> list[tuple[np.ndarray, float]]:
                              "the model ldens = 'body_fluid' (the threshold toward bodies "
                              "acts only in body-body pressure): set body_pressure = true, or "
                              "ldens = 'body_fluid'")
-        if b.ldens == "rest_volume" and scene.solver.density != "volume":
+        if b.ldens.startswith("rest_volume") and scene.solver.density != "volume":
             raise SceneError(f"{where}.ldens", b.ldens, "needs solver.density = 'volume' (the "
-                             "rest volume enters the density sum only there)")
+                             "rest volume enters the density sum only there); with "
+                             "solver.density = 'mass' set ldens = 'body_fluid', 'literal' "
+                             "or 'off'")
         try:
             x = shapes.body_positions(b, d)
         except shapes.MeshFileError as err:
