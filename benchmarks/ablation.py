@@ -35,6 +35,7 @@ COLUMNS = (("body[0].ldens", "L^dens", "{}", "-"), ("body[0].layers", "layers", 
            ("leaked_final", "final leaked", "{:.0f}", "-"),
            ("leaked_peak_fraction", "peak leaked / fluid", "{:.2%}", "-"),
            ("t_first_leak", "first leak (s)", "{:.1f}", "never"),
+           ("t_on_floor", "on the floor from (s; no leak can show)", "{:.1f}", "never"),
            ("body1_com_z_min", "lowest membrane centre (m)", "{:.2f}", "-"),
            ("wall_s", "wall (s)", "{:.1f}", "-"))
 

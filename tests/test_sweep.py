@@ -30,6 +30,7 @@ size = [0.8, 0.0]
 pin = "rim"
 k = 2000.0
 d = 5.0
+ldens = "body_fluid"
 [output]
 frame_interval = 0.01
 """
@@ -235,6 +236,7 @@ def test_sheet_metrics_leaks_and_body_height(tmp_path):
     r = res.rows[0]
     assert r["status"] == "completed", r["error"]
     assert r["leaked_peak"] == 0.0 and r["leaked_final"] == 0.0  # fluid is above the sheet
+    assert math.isnan(r["t_on_floor"])  # 0.2 m = 10 spacings above the floor
     last = meshio.read(sorted((res.out / r["variant"] / "frames").glob("frame_*.vtu"))[-1])
     body = np.asarray(last.point_data["phase"]) == 1
     assert r["body1_com_z_final"] == pytest.approx(float(last.points[body, 1].mean()))

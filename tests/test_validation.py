@@ -55,18 +55,18 @@ def test_validation_quick(tmp_path):
     assert (r.returncode == 1) == any(not c["passed"] for c in checks)
     assert "passed" in r.stdout and "FAIL" in r.stdout
 
-    # Archimedes (c), coarse: the conventional squeezed box never sinks, the
-    # rest-volume L^dens box floats at s = 0.95 and sinks at s = 0.75
+    # Archimedes (c), coarse: the conventional squeezed box never sinks, the shipped
+    # L^dens box floats at s = 0.95 and sinks at s = 0.75
     squeeze = json.loads((tmp_path / "archimedes.json").read_text())["series"]["squeeze"]
     vel = {(q["ldens"], q["s"]): q["velocity"] for q in squeeze}
     assert all(v > 0 for (ldens, _), v in vel.items() if ldens == "off")
-    assert vel[("rest_volume", 0.95)] > 0 > vel[("rest_volume", 0.75)]
+    assert vel[("rest_volume_hybrid", 0.95)] > 0 > vel[("rest_volume_hybrid", 0.75)]
     fixed = json.loads((tmp_path / "archimedes.json").read_text())["series"]["fixed"][0]
     # buoyancy of a pinned box, coarse (a 4 l box): the artificial viscosity's drag of the
     # still-settling tank lowers it there, 0.796 at the default alpha 0.5 against 0.954 with
     # alpha 0 (measured at a555a1d); the case's own run (a 10 l box) gives 1.006 at alpha 0.5
     assert 0.75 < fixed["ratio"] < 1.05
-    # penetration, coarse: with L^dens (body-fluid pairs) no fluid gets through
+    # penetration, coarse: with the shipped L^dens no fluid gets through
     pen = [c for c in checks if c["case"] == "penetration"]
     assert pen and all(c["passed"] for c in pen), pen
 

@@ -4,7 +4,8 @@ Paper units (l = 1 m fluid spacing, g = 6 m/s^2, rho0 = 1000 kg/m^3), 2D,
 body spacing l_b = 0.5 l, stiff springs (k = 4e5 N/m, h_spr = 2.4), the
 cubic spline at h = 2 l, boundary-particle walls, nu = 1.5 m^2/s. Each part
 runs with both density formulations (METHOD.md 7.2: ``mass`` summation, the
-paper's, and ``volume``, rest-volume summation).
+paper's, with L^dens in body-fluid pairs, and ``volume``, rest-volume
+summation, with the shipped body model, L^dens ``rest_volume_hybrid``).
 
 (a) A 10 l x 10 l box (specific gravity 0.5) pinned at mid-depth of a settled
     tank. The vertical fluid force on it, sum_i m_i a_i over its particles
@@ -30,8 +31,9 @@ paper's, and ``volume``, rest-volume summation).
     its centroid has moved down; the analytic threshold is 0.7 / s^2 = 1,
     s* = 0.837. The measured threshold is where the mean vertical velocity
     over t = 3-8 s changes sign, interpolated linearly between the swept s.
-    For L^dens off, literal, body_fluid and rest_volume (volume summation
-    only), body-body pressure off and on (literal only with it on: without
+    For L^dens off, literal, body_fluid, rest_volume and rest_volume_hybrid
+    (the last two with volume summation only; ``--quick``: the shipped
+    rest_volume_hybrid and off), body-body pressure off and on (literal only with it on: without
     it, it is body_fluid bit for bit, and the scene check refuses it).
     Target |s_measured - s*| <= 0.03.
 
@@ -81,7 +83,6 @@ def tank(width: float, depth: float, body: Body, density: str, t_end: float,
 
 def box(lo, hi, sg: float, **kw) -> Body:
     """A box body of specific gravity ``sg`` between corners lo, hi (m), stiff springs."""
-    kw.setdefault("ldens", "body_fluid")
     return Body(shape="box", spacing=LB, lo=tuple(lo), hi=tuple(hi), specific_gravity=sg,
                 k=4e5, d=2000.0, h_spr=2.4, **kw)
 
@@ -97,7 +98,7 @@ WINDOW = {"a": (2.0, 12.0), "b": (3.0, 22.0), "c": (5.0, 5.0)}  # averaged over 
 
 
 def scene(quick: bool, part: str = "b", density: str = "volume", size: float | None = None,
-          s: float = 0.85, ldens: str = "body_fluid", body_pressure: bool = False,
+          s: float = 0.85, ldens: str | None = None, body_pressure: bool = False,
           sets=None) -> Scene:
     """The tank of one run of part ``part`` (``"a"``, ``"b"`` or ``"c"``) with ``density``
     summation (``solver.density``).
@@ -111,6 +112,8 @@ def scene(quick: bool, part: str = "b", density: str = "volume", size: float | N
     """
     if part not in T_END:
         raise ValueError(f"part {part!r}: a, b or c")
+    if ldens is None:  # the shipped body model; it needs volume summation
+        ldens = "body_fluid" if density == "mass" else Body.__dataclass_fields__["ldens"].default
     t_end = T_END[part][0 if quick else 1]
     size = box_size(part, quick, size)
     if part == "a":
@@ -118,7 +121,7 @@ def scene(quick: bool, part: str = "b", density: str = "volume", size: float | N
         width, depth = 4 * side, 3 * side
         c = (width / 2, depth / 2)
         lo, hi = (c[0] - side / 2, c[1] - side / 2), (c[0] + side / 2, c[1] + side / 2)
-        body = box(lo, hi, 0.5, pin="region", pin_lo=(lo[0] - 1, lo[1] - 1),
+        body = box(lo, hi, 0.5, ldens=ldens, pin="region", pin_lo=(lo[0] - 1, lo[1] - 1),
                    pin_hi=(hi[0] + 1, hi[1] + 1))
         sc = tank(width, depth, body, density, t_end)
     elif part == "b":
@@ -127,7 +130,7 @@ def scene(quick: bool, part: str = "b", density: str = "volume", size: float | N
         width, depth = 4 * bw, 3 * bh
         bottom = depth - 0.4 * bh
         lo, hi = (width / 2 - bw / 2, bottom), (width / 2 + bw / 2, bottom + bh)
-        sc = tank(width, depth, box(lo, hi, 0.5), density, t_end)
+        sc = tank(width, depth, box(lo, hi, 0.5, ldens=ldens), density, t_end)
     else:
         side = size
         width, depth = (16.0, 14.0) if quick else (24.0, 22.0)
@@ -256,11 +259,11 @@ def threshold(svals: list[float], vel: list[float]) -> float:
 def variants(quick: bool):
     """(density, ldens, body_pressure) combinations of part (c)."""
     if quick:
-        return [("volume", "rest_volume", True), ("volume", "off", False)]
+        return [("volume", "rest_volume_hybrid", False), ("volume", "off", False)]
     combos = []
     for density in DENSITIES:
-        names = ("off", "literal", "body_fluid") + (("rest_volume",) if density == "volume"
-                                                    else ())
+        names = ("off", "literal", "body_fluid") + (
+            ("rest_volume", "rest_volume_hybrid") if density == "volume" else ())
         # literal without body-body pressure is body_fluid (refused by the scene check)
         combos += [(density, n, bp) for n, bp in itertools.product(names, (False, True))
                    if not (n == "literal" and not bp)]

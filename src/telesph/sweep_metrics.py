@@ -54,11 +54,13 @@ class RunData:
         return self._frames
 
     def series(self) -> dict[str, np.ndarray]:
-        """Per frame: ``t`` (s), ``leaked`` (count, NaN without a sheet body) and
+        """Per frame: ``t`` (s), ``leaked`` (count, NaN without a sheet body), ``on_floor``
+        (1 where a sheet lies within a fluid spacing of the floor, where nothing can get
+        below it: a count of 0 there says nothing) and
         ``body{k}_com_z`` (m, height of body k's centre of mass; body particles of
         one body have equal masses, so it is their mean height)."""
         if self._series is None:
-            cols: dict[str, list[float]] = {"t": [], "leaked": []}
+            cols: dict[str, list[float]] = {"t": [], "leaked": [], "on_floor": []}
             nbodies = len(self.scene.body)
             for k in range(1, nbodies + 1):
                 cols[f"body{k}_com_z"] = []
@@ -76,11 +78,12 @@ class RunData:
                             fr.fields["id"], ph, x, k, self.scene.body[k - 1].spacing,
                             float(self.scene.domain.lo[-1]), LEAK_MARGIN * l, l, l)
                             for k in sheets]
-                    cols["leaked"].append(float(sum(
-                        sum(len(a) for a in c.count(fr.fields["id"], ph, x)[:2])
-                        for c in counters)))
+                    counts = [c.count(fr.fields["id"], ph, x) for c in counters]
+                    cols["leaked"].append(float(sum(len(a) + len(b) for a, b, _ in counts)))
+                    cols["on_floor"].append(float(any(f for _, _, f in counts)))
                 else:
                     cols["leaked"].append(math.nan)
+                    cols["on_floor"].append(math.nan)
                 for k in range(1, nbodies + 1):
                     mine = ph == k
                     cols[f"body{k}_com_z"].append(float(x[mine, up].mean()) if mine.any()
@@ -97,17 +100,20 @@ def _nan_stat(fn, values: np.ndarray) -> float:
 
 def leaks(run: RunData) -> dict[str, float]:
     """Leaked fluid particles (below a sheet body, see :mod:`telesph.metrics`): final, peak
-    count, peak as a fraction of the fluid, and the first frame time with a leak (s; NaN:
-    never). NaN for scenes without a sheet body."""
+    count, peak as a fraction of the fluid, the first frame time with a leak and the first
+    with a sheet on the floor (s; NaN: never; on the floor no leak can show). NaN for
+    scenes without a sheet body."""
     s = run.series()
     n_fluid = run.info.get("particles", {}).get("fluid") or 0
     leaked = s["leaked"]
     peak = _nan_stat(np.max, leaked)
     hit = np.flatnonzero(np.nan_to_num(leaked) > 0)
+    floor = np.flatnonzero(np.nan_to_num(s["on_floor"]) > 0)
     final = float(leaked[-1]) if leaked.size else math.nan
     return {"leaked_final": final, "leaked_peak": peak,
             "leaked_peak_fraction": peak / n_fluid if n_fluid else math.nan,
-            "t_first_leak": float(s["t"][hit[0]]) if hit.size else math.nan}
+            "t_first_leak": float(s["t"][hit[0]]) if hit.size else math.nan,
+            "t_on_floor": float(s["t"][floor[0]]) if floor.size else math.nan}
 
 
 def body_height(run: RunData) -> dict[str, float]:
