@@ -1,8 +1,8 @@
 """Fig. 2 (paper section 4.1): fluid on a rubber membrane, with and without L^dens.
 
 A three-layer membrane with a pinned rim carries a block of fluid; gravity
-is ramped up and the membrane stretches into a bag. The method (L^dens in
-body-fluid pairs, the shipped ``body[0].ldens``) and the conventional model
+is ramped up and the membrane stretches into a bag. The method (L^dens as
+shipped, ``body[0].ldens`` = rest_volume_hybrid) and the conventional model
 (``body[0].ldens = "off"``) are run from the same scene side by side.
 
 Full: the 3D scene ``membrane_3d`` as shipped (``fig2.png``: a 3D view with
@@ -61,7 +61,7 @@ from .common import (
 L_FLUID = 1.0  # fluid spacing l of both scenes, m: floor contact and rim radius
 MARGIN = 0.5 * L_FLUID  # leak margin below the membrane's bottom layer, m
 MODELS = {"method": (), "conventional": ('body[0].ldens="off"',)}
-LABELS = {"method": "method (L$^{dens}$, body-fluid)",
+LABELS = {"method": "method (L$^{dens}$ as shipped)",
           "conventional": "conventional (no L$^{dens}$)"}
 COLOURS = {"method": "C0", "conventional": "C3"}
 HELD, LEAKED, BODY = "#3a7fc4", "#e0301e", "#555555"
@@ -75,8 +75,11 @@ DEVIATIONS_COMMON = [
     "start; a full-gravity drop makes the membrane a trampoline, METHOD.md 8).",
     "h_spr = 2.1 body spacings (the paper's 2.1 l_avr read as the body's own spacing, "
     "METHOD.md 7.7).",
-    "L^dens acts in body-fluid pairs only and body particles have no body-body SPH pressure "
-    "(METHOD.md 7.6; the literal reading self-pressurises the stretched membrane).",
+    "The body model and fluid keys are the defaults (docs/body_models.md, docs/defaults.md): "
+    "L^dens rest_volume_hybrid (the rest volume follows 1/L^dens where the membrane is "
+    "compressed, the threshold toward fluid alone falls where it is stretched), no body-body "
+    "SPH pressure (the literal reading self-pressurises the stretched membrane, METHOD.md "
+    "7.6), rest-volume summation, cubic spline at 2 l, Tait, artificial viscosity 0.5.",
 ]
 
 
@@ -115,9 +118,10 @@ SETUP_2D = Setup(
         "600 fluid particles of spacing 1 m.",
         "k = 2e5 N/m, d = 3000 N s/m instead of 30 N/m and 10 N s/m: in the paper's units "
         "(l_avr = 1 m, g = 6 m/s^2, rho = 1000 kg/m^3) the paper's springs cannot hold the water "
-        "(the membrane tears); chosen so that the full load stretches the membrane about 1.8x, "
-        "below the design stretch 2 of the 0.5 diameter ratio; d does not damp it fully (it "
-        "keeps bouncing).",
+        "(the membrane tears); chosen (with the paper's kernels and mass summation, before the "
+        "body-model study) so that the full load stretches the membrane about 1.8x, below the "
+        "design stretch 2 of the 0.5 diameter ratio; d does not damp it fully (it keeps "
+        "bouncing).",
     ])
 
 

@@ -100,6 +100,10 @@ Parameters that differ from the paper, and why (from the scene files' headers):
 - Cubic spline kernel at support 2 l, not the paper's Mueller kernels at 1.5 l: at 1.5 l this
   fluid holds still like a granular solid and the force-0 control cannot sink (it rose
   0.19 m); the bell swims there too (+1.3 m over the pulses).
+- The body model and fluid keys are the defaults (docs/body_models.md, docs/defaults.md):
+  L^dens rest_volume_hybrid without body-body pressure, rest-volume summation, Tait,
+  artificial viscosity 0.5; the parameters here were chosen before, with linear EOS, no
+  artificial viscosity and mass summation.
 - Sound speed derived (c = 10 sqrt(2 g H), H the tap height).
 - Taps 2 m above the water at 1 m/s, 3 particles wide, in the paper's windows (right
   t = 3-10 s, left t = 15-25 s; in 3D the left one stops with the run at 20 s): taps 7 m above
