@@ -115,6 +115,7 @@ class Problem:
     values: dict  # knob -> (full values, quick values), the default excluded
     has_walls: bool
     not_applicable: dict = field(default_factory=dict)
+    has_body: bool = True
     # the validation case's own setup, the centre of the knob sweeps (None: the default)
     validated: dict | None = None
 
@@ -136,7 +137,7 @@ PROBLEMS = (
             {"cfl": ((0.1, 0.2, 0.8, 1.0), (0.8,)),
              "support_ratio": ((1.25, 1.5, 2.5, 3.0), (1.5,)),
              "eos": (("linear",), ("linear",)), "precision": (("float32",), ("float32",))},
-            has_walls=True, validated=VALIDATED_COLUMN),
+            has_walls=True, validated=VALIDATED_COLUMN, has_body=False),
     Problem("archimedes",
             "|draft / (0.5 box height) - 1| (validation.archimedes part b)",
             "|draft / (bh / 2) - 1|",
@@ -169,6 +170,10 @@ def _keys(problem: Problem, base: dict, knob: str | None = None, value=None) -> 
         del sets["walls.model"]
     if knob in KNOB_KEYS:
         sets[KNOB_KEYS[knob]] = value
+    if problem.has_body and sets.get("solver.density") == "mass":
+        # the shipped L^dens needs volume summation; with mass summation a body takes the
+        # best mass-summation model of the body-model study (docs/body_models.md)
+        sets["body[0].ldens"] = "body_fluid"
     return {**sets, "solver.threads": THREADS}
 
 
