@@ -120,15 +120,15 @@ def run(out: Path, quick: bool) -> dict:
     return results
 
 
-def run_model(model: str, out: Path, quick: bool, factors, t_end, sets=None
+def run_model(model: str, out: Path, quick: bool, factors, t_end, sets=None, skip=()
               ) -> tuple[list, Path, int]:
     """Every case x dt of one body model through one sweep: (points, sweep folder, threads).
 
     ``sets``: the model's ``--set`` items (default ``MODELS[model]``'s; another study names
-    its own models this way).
+    its own models this way); ``skip``: (key, value) cases to leave out.
     """
     sets = MODELS[model][1] if sets is None else tuple(sets)
-    cases = [(None, None)] + (QUICK_CASES if quick else CASES)
+    cases = [(None, None)] + [c for c in (QUICK_CASES if quick else CASES) if c not in skip]
     points, grid = [], {k: [] for k in (*BASE, "solver.dt")}
     for key, value in cases:
         case = dict(BASE) if key is None else {**BASE, key: value}

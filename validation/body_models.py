@@ -22,8 +22,8 @@ its run directories alone:
   its sag (checked: ``clearance``). Target: the 3-layer membrane leaks at most
   :data:`LEAK_MAX`; the 1- and 2-layer numbers are reported.
 - ``extremes``: the map of ``benchmarks.extremes`` (k, d, nu, specific gravity 0.1-10,
-  stretch 1-5; adaptive dt and fixed dt at :data:`EXTREMES_FACTORS` times the CFL estimate)
-  with the model's keys. Targets: no run ends
+  stretch 1-5; adaptive dt and fixed dt at :data:`EXTREMES_FACTORS` times the CFL estimate;
+  without the cases of :data:`EXTREMES_SKIP`) with the model's keys. Targets: no run ends
   non-finite; the adaptive dt completes every case some fixed dt below the CFL estimate
   completes; the peak kinetic energy of no completed run above :data:`KE_MAX` times that of
   its base case, the same case and dt with the model's conventional counterpart
@@ -77,6 +77,11 @@ HANG_LAYERS = (1, 2, 3)
 # fixed dt / CFL estimate of the extremes map here: benchmarks.extremes's without 0.25 (0.5
 # is below the estimate too; at d = 5e4 N s/m the 0.25 run alone is 550,000 steps)
 EXTREMES_FACTORS = (0.5, 1.0, 2.0, 4.0)
+# cases of the extremes map left out here: the damper-limited one (d = 5e4 N s/m, dt about
+# 2e-5 s) is 650,000 steps a map, most of its time, and the damper acts the same in every
+# body model (they differ in density and pressure); benchmarks.extremes maps it for the
+# default
+EXTREMES_SKIP = (("body[0].d", 5e4),)
 SETTLED_M = 0.5  # a float has settled when its centre moves less than this over 4 s
 SINK_DEPTH = 5.0  # m, half the telescopic box's side: how far below its float it must sink
 
@@ -263,7 +268,8 @@ def extremes_problem(runner: Runner, keys: dict, quick: bool, cache: dict) -> di
             factors = extremes.QUICK_FACTORS if quick else EXTREMES_FACTORS
             sets = tuple(set_items(expand(k, 1)))
             cache[kid] = extremes.run_model(kid, runner.root / "extremes", quick, factors,
-                                            0.3 if quick else None, sets=sets)[0]
+                                            0.3 if quick else None, sets=sets,
+                                            skip=EXTREMES_SKIP)[0]
         return cache[kid]
 
     mine, ref = points_of(keys), points_of(conventional(keys))
