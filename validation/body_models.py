@@ -148,21 +148,43 @@ def keys_id(keys: dict) -> str:
     return hashlib.sha1(json.dumps(keys, sort_keys=True).encode()).hexdigest()[:8]
 
 
-class Runner:
-    """Runs a scene into ``root/PROBLEM/NAME_KEYSID`` once per key set in this process."""
+def _finished(run_dir: Path) -> bool:
+    return (run_dir / "run.json").exists() and run_info(run_dir)["status"] in (
+        "completed", "diverged")
 
-    def __init__(self, out: Path, fresh: bool = True):
+
+class Runner:
+    """Runs a scene into ``root/PROBLEM/NAME_KEYSID`` once per key set in this process
+    (models sharing a baseline share its runs); with ``fresh`` False a finished run
+    directory already there is measured as it is. A run directory another process is
+    writing is waited for, then measured."""
+
+    def __init__(self, out: Path, fresh: bool = True, done: set | None = None):
         self.root = Path(out) / "runs" / NAME
         self.fresh = fresh
+        self.done = set() if done is None else done  # run directories run in this process
 
     def run(self, problem: str, name: str, keys: dict, build, params: dict) -> Path:
+        import time
+
+        from telesph.scene import SceneError
+
         run_dir = self.root / problem / f"{name}_{keys_id(keys)}"
-        done = (run_dir / "run.json").exists() and run_info(run_dir)["status"] in (
-            "completed", "diverged")
-        if self.fresh or not done:
-            sc = build()
-            print(f"{problem} / {run_dir.name} ...", flush=True)
-            execute(sc, run_dir, case=NAME, params=params, require=False)
+        if run_dir in self.done or (not self.fresh and _finished(run_dir)):
+            return run_dir
+        sc = build()
+        print(f"{problem} / {run_dir.name} ...", flush=True)
+        while True:
+            try:
+                execute(sc, run_dir, case=NAME, params=params, require=False)
+                break
+            except SceneError as err:  # another process of the study is running it
+                if "in use by" not in str(err):
+                    raise
+            time.sleep(10)
+            if _finished(run_dir):
+                break
+        self.done.add(run_dir)
         return run_dir
 
 
@@ -363,8 +385,8 @@ def run_model(model: str, out: Path, quick: bool, problems=PROBLEMS, cache=None,
               fresh: bool = True) -> dict:
     """Every problem of one model: its metrics and checks."""
     keys = model_keys(model)
-    runner = Runner(out, fresh)
     cache = {} if cache is None else cache
+    runner = Runner(out, fresh, cache.setdefault("run_dirs", set()))
     res = {"keys": keys, "about": MODELS[model][1], "problems": {}}
     for problem in problems:
         if problem == "extremes":
