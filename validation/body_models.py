@@ -484,6 +484,33 @@ def _fmt(v) -> str:
     return f"{v:.3g}" if isinstance(v, float) else str(v)
 
 
+def reported_of(problem: str, r: dict) -> dict:
+    """The numbers a problem reports besides its checks (from its stored results)."""
+    if problem == "hanging":
+        return {f"{x['layers']} layers: largest leaked fraction, peak mean stretch":
+                f"{x['max_frac']:.3g}, {x['peak_stretch']:.3g}"
+                + (", diverged" if x["diverged"] else "") for x in r["layers"]}
+    if problem == "penetration":
+        return {"settings diverged": ", ".join(
+            x["setting"] for x in r["settings"] if x["model"]["diverged"]) or "none"}
+    if problem == "fig3" and r.get("status") == "completed":
+        n = r["numbers"]
+        return {"largest tilt (deg)": f"{r['tilt_max_deg']:.3g}",
+                "centre: float / squeezed / inflated / final float (m)": " / ".join(
+                    f"{n[k]['com_height_m']:.3g}" for k in (
+                        "float before squeeze", "squeezed, end of hold",
+                        "inflated, end of hold", "final float"))}
+    if problem == "extremes":
+        done = [x for x in r["points"] if x["outcome"] == "completed"
+                and np.isfinite(x["ke_over_map_base"])]
+        top = max(done, key=lambda x: x["ke_over_map_base"], default=None)
+        return {"outcomes": ", ".join(f"{n} {o}" for o, n in r["outcomes"].items()),
+                "largest peak kinetic energy / conventional at": str(r["worst_ke_case"]),
+                "largest peak kinetic energy / the map's base case": "-" if top is None else
+                f"{top['ke_over_map_base']:.3g} ({top['case']}, dt x{top['dt_factor']})"}
+    return {}
+
+
 def table(doc: dict) -> str:
     """The markdown table of a results document: a row per check, a column per model."""
     models = list(doc["models"])
@@ -500,8 +527,15 @@ def table(doc: dict) -> str:
         for m in models:
             c = doc["models"][m]["problems"].get(p, {}).get("checks", {}).get(name)
             cells.append("" if c is None else
-                         f"{_fmt(c['value'])} {'ok' if c['passed'] else 'MISS'}")
-        lines.append(f"| {p} | {name} (limit) | " + " | ".join(cells) + " |")
+                         f"{_fmt(c['value'])} {'ok' if c['passed'] else 'MISS'} "
+                         f"(<= {_fmt(c['tolerance'])})")
+        lines.append(f"| {p} | {name} | " + " | ".join(cells) + " |")
+    reported = {m: {p: reported_of(p, r) for p, r in doc["models"][m]["problems"].items()}
+                for m in models}
+    names = {(p, n): None for m in models for p, d in reported[m].items() for n in d}
+    for p, name in names:
+        cells = [str(reported[m].get(p, {}).get(name, "")) for m in models]
+        lines.append(f"| {p} | {name} (reported) | " + " | ".join(cells) + " |")
     s = {m: summary(doc["models"][m]) for m in models}
     lines.append("| all | misses / checks | " + " | ".join(
         f"{s[m]['misses']} / {s[m]['checks']}" for m in models) + " |")
