@@ -235,7 +235,7 @@ def caption(setup: Setup, params: dict, res: dict[str, dict]) -> str:
         f"{params['t_end']:g} s). Top rows: the method (body[0].ldens = \"{params['ldens']}\"); "
         "bottom rows: the conventional model (body[0].ldens = \"off\"), same scene otherwise. "
         "Body particles grey at their initial diameter, fluid particles at theirs, blue held, "
-        f"red leaked (more than {MARGIN:g} m below the lowest body particle in its 1 m column; "
+        f"red leaked (more than {MARGIN:g} m below the membrane's bottom layer, or past its rim; "
         "panel titles count the whole scene). "
         f"Leaked: method {sm['max_leaked']} of {n} at most, conventional {sc['max_leaked']} of "
         f"{n} at most ({sc['final_leaked']} at the end). Sag up to {sm['max_sag_m']:.1f} m "
