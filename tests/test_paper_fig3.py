@@ -89,15 +89,22 @@ def test_falls_in_and_floats(d, ph):
     assert abs(d["volume_ratio"][w].mean() - 1.0) < 0.03
 
 
+# The quick box under the defaults (artificial viscosity 0.5, the hybrid body model) sinks
+# 4.35 m at 0.36 m/s while squeezed and rises 2.10 m at 0.13 m/s once released (measured at
+# d7682c9); before the body-model study (linear EOS, no artificial viscosity, body-body
+# pressure) it sank more than 8 m at more than 1 m/s and rose more than 4 m at 0.3 m/s.
+SINK_M, SINK_SPEED, RISE_M, RISE_SPEED = 3.0, 0.2, 1.5, 0.08
+
+
 def test_squeezed_box_sinks_without_landing(d, ph):
     h, t = d["com_height"], d["t"]
     assert d["volume_ratio"][ph["squeezed"]].max() < 0.5, "the squeeze must shrink the box"
     float_h = h[ph["float"]].mean()
     sunk = h[ph["hold_end"]][0]
-    assert sunk < float_h - 8.0, f"sank only from {float_h:.1f} m to {sunk:.1f} m"
+    assert sunk < float_h - SINK_M, f"sank only from {float_h:.1f} m to {sunk:.1f} m"
     w = ph["squeezed"]
     slope = np.polyfit(t[w], h[w], 1)[0]
-    assert slope < -1.0, f"sinking at {slope:.2f} m/s while squeezed"
+    assert slope < -SINK_SPEED, f"sinking at {slope:.2f} m/s while squeezed"
     assert d["box_bottom"].min() > 2.0, "the squeeze must be released before the box lands"
 
 
@@ -106,9 +113,9 @@ def test_released_box_recovers_and_rises(d, ph):
     w = np.flatnonzero(ph["released"])
     assert np.all(d["volume_ratio"][w[len(w) // 4:]] > 0.9), "released: back to its size"
     low = int(w[np.argmin(h[w])])
-    assert h[w[-1]] > h[low] + 4.0, f"rose only from {h[low]:.1f} m to {h[w[-1]]:.1f} m"
+    assert h[w[-1]] > h[low] + RISE_M, f"rose only from {h[low]:.1f} m to {h[w[-1]]:.1f} m"
     after = w[w > low]
-    assert np.polyfit(t[after], h[after], 1)[0] > 0.3
+    assert np.polyfit(t[after], h[after], 1)[0] > RISE_SPEED
 
 
 def test_inflated_box_rides_higher(d, ph):
