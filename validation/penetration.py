@@ -18,9 +18,10 @@ l / l_b = 2) with k = 1e6, 5e5, 3e5, 2e5 (the shipped scene) and 1e5;
 that they stretch about as far, under the design stretch); l_b = 1/3
 (design stretch 3) and l_b = 0.75 (design stretch 1.33) at 3 layers and
 k = 4e5. One deviation from the shipped scene: the domain floor is moved
-from y = 0 to y = -80 m, so that the sagging membrane (its lowest particle
-reached y = -19 m, in the softest setting; the shipped floor would have
-stopped it) never lands on the floor, where fluid could not get below it.
+from y = 0 to y = -80 m, so that the sagging membrane (each run's lowest
+particle is in its results, ``lowest_body_y``; the shipped floor would
+stop the softest) never lands on the floor, where fluid could not get
+below it (a run that does is undecidable, see below).
 
 Leak test (``telesph.metrics.leak_census``), every 0.5 s of simulated
 time: a fluid particle has leaked when it lies more than MARGIN = 0.5 l
