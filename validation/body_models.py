@@ -478,6 +478,11 @@ def choose(results: dict) -> str | None:
     return min(passing, key=lambda n: summary(results[n])["worst_ratio"])
 
 
+def _cell(text: str) -> str:
+    """Text for a markdown table cell (its pipes escaped)."""
+    return text.replace("|", "\\|")
+
+
 def _fmt(v) -> str:
     if v is None:
         return "-"
@@ -529,13 +534,13 @@ def table(doc: dict) -> str:
             cells.append("" if c is None else
                          f"{_fmt(c['value'])} {'ok' if c['passed'] else 'MISS'} "
                          f"(<= {_fmt(c['tolerance'])})")
-        lines.append(f"| {p} | {name} | " + " | ".join(cells) + " |")
+        lines.append(f"| {p} | {_cell(name)} | " + " | ".join(cells) + " |")
     reported = {m: {p: reported_of(p, r) for p, r in doc["models"][m]["problems"].items()}
                 for m in models}
     names = {(p, n): None for m in models for p, d in reported[m].items() for n in d}
     for p, name in names:
         cells = [str(reported[m].get(p, {}).get(name, "")) for m in models]
-        lines.append(f"| {p} | {name} (reported) | " + " | ".join(cells) + " |")
+        lines.append(f"| {p} | {_cell(name)} (reported) | " + " | ".join(cells) + " |")
     s = {m: summary(doc["models"][m]) for m in models}
     lines.append("| all | misses / checks | " + " | ".join(
         f"{s[m]['misses']} / {s[m]['checks']}" for m in models) + " |")
@@ -612,7 +617,8 @@ def plot(doc: dict, path: Path) -> None:
            title="(d) Fig. 3 story, telescopic_box_2d")
     ax.legend(fontsize=7)
     prov = doc["provenance"]
-    fig.suptitle(f"body-model study (chosen: {doc['chosen']}), commit {prov['commit'][:10]}",
+    commits = sorted({c[:7] for c in doc.get("commits", {}).values()}) or [prov["commit"][:7]]
+    fig.suptitle(f"body-model study (chosen: {doc['chosen']}), commits {', '.join(commits)}",
                  fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -655,7 +661,8 @@ def docs_page(doc: dict, figure: str) -> str:
         "on the shipped `telescopic_box_2d`.",
         "",
         f"Rule: the model meeting every target; several: the smallest worst value / "
-        f"tolerance. Chosen: {choice}.",
+        f"tolerance. Chosen: {choice}. Each run directory's run.json holds the commit it "
+        "ran at; a problem's commit above is the one its models were measured at.",
         "",
         table(doc),
         f"![body-model study]({figure})",
