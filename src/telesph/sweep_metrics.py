@@ -54,7 +54,8 @@ class RunData:
         return self._frames
 
     def series(self) -> dict[str, np.ndarray]:
-        """Per frame: ``t`` (s), ``leaked`` (count, NaN without a sheet body), ``on_floor``
+        """Per frame: ``t`` (s), ``leaked`` (count; NaN without a sheet body or without the
+        ``id`` frame field, which the counter follows the sheet by), ``on_floor``
         (1 where a sheet lies within a fluid spacing of the floor, where nothing can get
         below it: a count of 0 there says nothing) and
         ``body{k}_com_z`` (m, height of body k's centre of mass; body particles of
