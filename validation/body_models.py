@@ -54,11 +54,13 @@ import hashlib
 import json
 import math
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
 
 from telesph import profiles, scenefile
+from telesph.scene import SceneError
 
 from . import archimedes, penetration
 from .common import provenance_block, write_json
@@ -90,25 +92,26 @@ FLUID = {"solver.kernel": "cubic_spline", "solver.support_ratio": 2.0,
          "solver.pressure_force": "consistent", "material.eos": "tait",
          "material.artificial_viscosity": 0.5}
 # name -> (keys, what it is); "body.X" means key X of every body
+def _body_model(density: str, ldens: str, body_pressure: bool) -> dict:
+    """The keys of a body model: density summation, L^dens variant, body-body pressure."""
+    return {"solver.density": density, "body.ldens": ldens,
+            "body.body_pressure": body_pressure}
+
+
 MODELS: dict[str, tuple[dict, str]] = {
-    "rest_volume_hybrid": ({"solver.density": "volume", "body.ldens": "rest_volume_hybrid",
-                            "body.body_pressure": False},
+    "rest_volume_hybrid": (_body_model("volume", "rest_volume_hybrid", False),
                            "designed here: the rest volume / L^dens where compressed (as "
                            "rest_volume), the threshold alone lowered where stretched (as "
                            "volume_body_fluid); no body-body pressure"),
-    "rest_volume": ({"solver.density": "volume", "body.ldens": "rest_volume",
-                     "body.body_pressure": False},
+    "rest_volume": (_body_model("volume", "rest_volume", False),
                     "volume summation, rest volume / L^dens in every density sum, no "
                     "body-body pressure"),
-    "rest_volume_bp": ({"solver.density": "volume", "body.ldens": "rest_volume",
-                        "body.body_pressure": True},
+    "rest_volume_bp": (_body_model("volume", "rest_volume", True),
                        "as rest_volume with body-body pressure (telescopic_box_* until now)"),
-    "volume_body_fluid": ({"solver.density": "volume", "body.ldens": "body_fluid",
-                           "body.body_pressure": False},
+    "volume_body_fluid": (_body_model("volume", "body_fluid", False),
                           "volume summation, L^dens in body-fluid pairs (the schema's body "
                           "default until now)"),
-    "mass_body_fluid": ({"solver.density": "mass", "body.ldens": "body_fluid",
-                         "body.body_pressure": False},
+    "mass_body_fluid": (_body_model("mass", "body_fluid", False),
                         "mass summation, L^dens in body-fluid pairs (membrane_* and "
                         "jellyfish_* until now)"),
     "paper": (dict(profiles.PAPER), "the paper read literally (profile paper: mass "
@@ -165,10 +168,6 @@ class Runner:
         self.done = set() if done is None else done  # run directories run in this process
 
     def run(self, problem: str, name: str, keys: dict, build, params: dict) -> Path:
-        import time
-
-        from telesph.scene import SceneError
-
         run_dir = self.root / problem / f"{name}_{keys_id(keys)}"
         if run_dir in self.done or (not self.fresh and _finished(run_dir)):
             return run_dir
