@@ -70,21 +70,31 @@ DENSITIES = ("mass", "volume")
 
 
 def tank(width: float, depth: float, body: Body, density: str, t_end: float,
-         actuation: list | None = None) -> Scene:
-    """A walled tank of fluid ``depth`` deep, ``width`` wide, with one body, m."""
-    return Scene(dim=2, domain=Domain((0.0, 0.0), (width, 1.6 * depth)),
-                 fluid=[FluidBlock((0.0, 0.0), (width, depth), L)], body=[body],
-                 actuation=actuation or [], gravity=(0.0, -G), walls=Walls(model="particles"),
+         actuation: list | None = None, dim: int = 2) -> Scene:
+    """A walled tank of fluid ``depth`` deep, ``width`` wide (both horizontal sides in 3D),
+    with one body, m."""
+    lo, hi = (0.0,) * dim, (width,) * (dim - 1)
+    return Scene(dim=dim, domain=Domain(lo, hi + (1.6 * depth,)),
+                 fluid=[FluidBlock(lo, hi + (depth,), L)], body=[body],
+                 actuation=actuation or [], gravity=(0.0,) * (dim - 1) + (-G,),
+                 walls=Walls(model="particles"),
                  material=Material(rest_density=RHO0, viscosity=1.5),
                  solver=Solver(kernel="cubic_spline", support_ratio=2.0, density=density,
                                t_end=t_end, threads=1),
                  name="archimedes")
 
 
+# The springs' damper per dimension, N s/m. A 3D particle has about 58 springs within
+# h_spr (2D: 18) and half the mass, so d = 2000 would cut the damper's time-step limit
+# about 6x (a quick 3D run took dt = 2.8e-4 s); 500 gives about the 2D ratio of total
+# damping to mass (464 against 288 1/s), as in telescopic_box_3d.
+DAMPER = {2: 2000.0, 3: 500.0}
+
+
 def box(lo, hi, sg: float, **kw) -> Body:
     """A box body of specific gravity ``sg`` between corners lo, hi (m), stiff springs."""
     return Body(shape="box", spacing=LB, lo=tuple(lo), hi=tuple(hi), specific_gravity=sg,
-                k=4e5, d=2000.0, h_spr=2.4, **kw)
+                k=4e5, d=DAMPER[len(lo)], h_spr=2.4, **kw)
 
 
 # Per part: simulated time between frames (s) and the frame fields its measurement reads.
@@ -92,45 +102,56 @@ def box(lo, hi, sg: float, **kw) -> Body:
 # steps (dt = 1.6e-3 s in --quick: every 0.008 / 0.016 / 0.022 s).
 FRAMES = {"a": (0.008, ("acceleration", "mass", "phase")), "b": (0.02, ("phase",)),
           "c": (0.05, ("phase",))}
-T_END = {"a": (5.0, 20.0), "b": (10.0, 45.0), "c": (6.0, 8.0)}  # (--quick, full), s
-SIZE = {"a": (4.0, 10.0), "b": (4.0, 12.0), "c": (4.0, 6.0)}  # the box's side / height, m
-WINDOW = {"a": (2.0, 12.0), "b": (3.0, 22.0), "c": (5.0, 5.0)}  # averaged over the last, s
+# (--quick, full) per part and dimension: simulated time (s), the box's side (a, c) or
+# height (b) (m), the averaging window at the end (s). 3D is cut to what 2 cores run in
+# a quarter of an hour a run: a 6 l cube in (a); in (b) an 8 l high box (a draft of 4 l;
+# 2D resolved it by 6 l, but a 12 l box is 4 times the particles), 1.5 times as wide
+# (upright needs > 1.22), in a tank 6 l wider on each side and 1.5 heights deep.
+T_END = {("a", 2): (5.0, 20.0), ("b", 2): (10.0, 45.0), ("c", 2): (6.0, 8.0),
+         ("a", 3): (4.0, 20.0), ("b", 3): (5.0, 24.0)}
+SIZE = {("a", 2): (4.0, 10.0), ("b", 2): (4.0, 12.0), ("c", 2): (4.0, 6.0),
+        ("a", 3): (3.0, 6.0), ("b", 3): (4.0, 8.0)}
+WINDOW = {("a", 2): (2.0, 12.0), ("b", 2): (3.0, 22.0), ("c", 2): (5.0, 5.0),
+          ("a", 3): (2.0, 12.0), ("b", 3): (2.0, 12.0)}
+WIDTH_OVER_HEIGHT = {2: 2.0, 3: 1.5}  # part (b)'s box
+MARGIN_3D = 6.0  # part (b), 3D: fluid beside the box on each side, m
 
 
 def scene(quick: bool, part: str = "b", density: str = "volume", size: float | None = None,
           s: float = 0.85, ldens: str | None = None, body_pressure: bool = False,
-          sets=None) -> Scene:
+          sets=None, dim: int = 2) -> Scene:
     """The tank of one run of part ``part`` (``"a"``, ``"b"`` or ``"c"``) with ``density``
-    summation (``solver.density``).
+    summation (``solver.density``), in ``dim`` dimensions ((a) and (b) only in 3D).
 
-    (a): a pinned box, ``size`` = its side (m; default 4 in --quick, 10); (b): a free box of
-    height ``size`` (default 4 in --quick, 12) and twice as wide, released at a draft of 0.4
-    of its height; (c): a submerged box contracted by ``s`` (``actuation.unit = "strain"``)
-    with ``ldens`` and ``body_pressure`` (``body.ldens``, ``body.body_pressure``). Frames by
-    :data:`FRAMES`. ``sets``: more scene keys (``{"solver.cfl": 0.3}``), as ``--set`` gives
-    them.
+    (a): a pinned box (a cube in 3D), ``size`` = its side (m; default by :data:`SIZE`);
+    (b): a free box of height ``size``, :data:`WIDTH_OVER_HEIGHT` times as wide (square in
+    plan in 3D), released at a draft of 0.4 of its height; (c): a submerged box contracted
+    by ``s`` (``actuation.unit = "strain"``) with ``ldens`` and ``body_pressure``
+    (``body.ldens``, ``body.body_pressure``). Frames by :data:`FRAMES`. ``sets``: more scene
+    keys (``{"solver.cfl": 0.3}``), as ``--set`` gives them.
     """
-    if part not in T_END:
-        raise ValueError(f"part {part!r}: a, b or c")
+    if (part, dim) not in T_END:
+        raise ValueError(f"part {part!r} in {dim}D: a or b (2D or 3D), c (2D)")
     if ldens is None:  # the shipped body model; it needs volume summation
         ldens = "body_fluid" if density == "mass" else Body.__dataclass_fields__["ldens"].default
-    t_end = T_END[part][0 if quick else 1]
-    size = box_size(part, quick, size)
+    t_end = T_END[part, dim][0 if quick else 1]
+    size = box_size(part, quick, size, dim)
     if part == "a":
         side = size
-        width, depth = 4 * side, 3 * side
-        c = (width / 2, depth / 2)
-        lo, hi = (c[0] - side / 2, c[1] - side / 2), (c[0] + side / 2, c[1] + side / 2)
-        body = box(lo, hi, 0.5, ldens=ldens, pin="region", pin_lo=(lo[0] - 1, lo[1] - 1),
-                   pin_hi=(hi[0] + 1, hi[1] + 1))
-        sc = tank(width, depth, body, density, t_end)
+        width, depth = (4 * side, 3 * side) if dim == 2 else (3 * side, 2.5 * side)
+        lo = (width / 2 - side / 2,) * (dim - 1) + (depth / 2 - side / 2,)
+        hi = (width / 2 + side / 2,) * (dim - 1) + (depth / 2 + side / 2,)
+        body = box(lo, hi, 0.5, ldens=ldens, pin="region",
+                   pin_lo=tuple(v - 1 for v in lo), pin_hi=tuple(v + 1 for v in hi))
+        sc = tank(width, depth, body, density, t_end, dim=dim)
     elif part == "b":
         bh = size
-        bw = 2 * bh
-        width, depth = 4 * bw, 3 * bh
+        bw = WIDTH_OVER_HEIGHT[dim] * bh
+        width, depth = (4 * bw, 3 * bh) if dim == 2 else (bw + 2 * MARGIN_3D, 1.5 * bh)
         bottom = depth - 0.4 * bh
-        lo, hi = (width / 2 - bw / 2, bottom), (width / 2 + bw / 2, bottom + bh)
-        sc = tank(width, depth, box(lo, hi, 0.5, ldens=ldens), density, t_end)
+        lo = (width / 2 - bw / 2,) * (dim - 1) + (bottom,)
+        hi = (width / 2 + bw / 2,) * (dim - 1) + (bottom + bh,)
+        sc = tank(width, depth, box(lo, hi, 0.5, ldens=ldens), density, t_end, dim=dim)
     else:
         side = size
         width, depth = (16.0, 14.0) if quick else (24.0, 22.0)
@@ -143,17 +164,21 @@ def scene(quick: bool, part: str = "b", density: str = "volume", size: float | N
     return with_sets(sc, sets)
 
 
-def box_size(part: str, quick: bool, size: float | None = None) -> float:
+def box_size(part: str, quick: bool, size: float | None = None, dim: int = 2) -> float:
     """The box's side (a, c) or height (b) of a run, m: ``size``, else the mode's default."""
-    return size or SIZE[part][0 if quick else 1]
+    return size or SIZE[part, dim][0 if quick else 1]
 
 
 def _axes(x: np.ndarray) -> tuple[np.ndarray, float]:
-    """Centroid (2,) and tilt (deg, of the principal axis nearest horizontal)."""
+    """Centroid (dim,) and tilt (deg) of a box wider than high: in 2D the angle of the
+    principal axis nearest horizontal, in 3D that of the shortest axis from the vertical."""
     c = x.mean(axis=0)
     w, vec = np.linalg.eigh(np.cov((x - c).T))
+    if x.shape[1] == 3:
+        return c, math.degrees(math.acos(min(1.0, abs(vec[2, np.argmin(w)]))))
     major = vec[:, np.argmax(w)]
-    return c, math.degrees(math.atan2(major[1], major[0]) % math.pi)
+    angle = math.degrees(math.atan2(major[1], major[0]) % math.pi)
+    return c, min(angle, 180 - angle)
 
 
 def part_of(sc: Scene) -> str:
@@ -169,48 +194,52 @@ def _record(run_dir: Path, quick: bool) -> tuple[dict, Scene, float, float, floa
     sc = scene_of(run_dir)
     part = part_of(sc)
     b = sc.body[0]
-    size = b.hi[1] - b.lo[1] if part == "b" else b.hi[0] - b.lo[0]
-    return run_info(run_dir), sc, sc.solver.t_end, WINDOW[part][0 if quick else 1], size
+    size = b.hi[-1] - b.lo[-1] if part == "b" else b.hi[0] - b.lo[0]
+    window = WINDOW[part, sc.dim][0 if quick else 1]
+    return run_info(run_dir), sc, sc.solver.t_end, window, size
 
 
 def fixed_force(run_dir: Path, quick: bool) -> dict:
     """(a): time-averaged vertical fluid force on the pinned box, from the frames of the
-    last window: sum of m a_y over its particles per frame."""
+    last window: sum of m a_z over its particles per frame, against rho0 |g| side^dim."""
     info, sc, t_end, window, side = _record(run_dir, quick)
     t, f = [], []
     for fr in frames(run_dir, t_min=t_end - window):
         sel = fr.phase > 0
         t.append(fr.t)
-        f.append(float(np.sum(fr.fields["mass"][sel] * fr.fields["acceleration"][sel, 1])))
-    ref = RHO0 * G * side * side
+        f.append(float(np.sum(fr.fields["mass"][sel]
+                              * fr.fields["acceleration"][sel, sc.dim - 1])))
+    ref = RHO0 * G * side**sc.dim
     # standard error of the mean from 8 consecutive blocks (the force is noisy and correlated)
     blocks = np.array([np.mean(b) for b in np.array_split(np.asarray(f), 8)]) / ref
-    return {"density": sc.solver.density, "t": t, "force": f, "reference": ref,
+    return {"dim": sc.dim, "density": sc.solver.density, "t": t, "force": f, "reference": ref,
             "ratio": float(np.mean(f) / ref), "stderr": float(blocks.std(ddof=1) / math.sqrt(8)),
             "particles": particle_count(run_dir), "steps": info["steps"],
             "wall_s": info["wall_s"]}
 
 
 def floating_draft(run_dir: Path, quick: bool) -> dict:
-    """(b): draft of the free box of specific gravity 0.5 (2 bh x bh) per frame, and its
-    mean over the last window."""
+    """(b): draft of the free box of specific gravity 0.5 per frame, and its mean over the
+    last window. The level is the fluid's surface more than 2 l outside the box's footprint
+    (in 3D: outside it along x or y)."""
     info, sc, t_end, window, bh = _record(run_dir, quick)
-    bw = 2 * bh
+    dim = sc.dim
+    bw = sc.body[0].hi[0] - sc.body[0].lo[0]
     t, draft, tilt = [], [], []
     for fr in frames(run_dir, t_min=1e-12):  # every frame after the start
-        x = fr.points[:, :2].astype(float)
+        x = fr.points[:, :dim].astype(float)
         xb = x[fr.phase > 0]
-        c, angle = _axes(xb)
-        tilt_deg = min(angle, 180 - angle)
+        c, tilt_deg = _axes(xb)
         xf = x[fr.phase == 0]
-        away = np.abs(xf[:, 0] - c[0]) > 0.5 * bw + 2 * L
+        away = np.max(np.abs(xf[:, :dim - 1] - c[:dim - 1]), axis=1) > 0.5 * bw + 2 * L
         level = surface_height(xf[away], L)
         t.append(fr.t)
-        draft.append(level - (c[1] - 0.5 * bh * math.cos(math.radians(tilt_deg))))
+        draft.append(level - (c[-1] - 0.5 * bh * math.cos(math.radians(tilt_deg))))
         tilt.append(tilt_deg)
     t, draft = np.array(t), np.array(draft)
     last = t > t_end - window
-    return {"density": sc.solver.density, "t": t, "draft_over_height": draft / bh,
+    return {"dim": dim, "density": sc.solver.density, "t": t,
+            "draft_over_height": draft / bh,
             "ratio": float(np.mean(draft[last]) / (0.5 * bh)),
             "tilt_deg": float(np.max(np.array(tilt)[last])),
             "particles": particle_count(run_dir),
@@ -285,6 +314,9 @@ def runs(quick: bool) -> list[tuple[str, dict]]:
     for density in ("volume",) if quick else DENSITIES:
         out += [(f"a_{density}", {"part": "a", "density": density}),
                 (f"b_{density}", {"part": "b", "density": density})]
+    for density in ("volume",) if quick else DENSITIES:
+        out += [(f"a3d_{density}", {"part": "a", "density": density, "dim": 3}),
+                (f"b3d_{density}", {"part": "b", "density": density, "dim": 3})]
     for density, ldens, bp in variants(quick):
         out += [(f"c_{density}_{ldens}_bp{'on' if bp else 'off'}_s{s:g}",
                  {"part": "c", "density": density, "ldens": ldens, "body_pressure": bp,
@@ -303,17 +335,19 @@ def measure(run_dir: Path, quick: bool) -> tuple[list, dict]:
     :func:`runs`); checks per density formulation and L^dens variant."""
     checks, series = [], {"fixed": [], "float": [], "squeeze": []}
     done = {name: measure_run(Path(run_dir) / name, quick) for name, _ in runs(quick)}
-    for density in ("volume",) if quick else DENSITIES:
-        r = done[f"a_{density}"]
-        series["fixed"].append(r)
-        checks.append(within(NAME, f"(a) {density}: fluid force / (rho0 g V)", r["ratio"], 1.0,
-                             0.05, note=f"standard error of the mean {r['stderr']:.3f}",
-                             params={k: r[k] for k in ("particles", "steps", "wall_s")}))
-        r = done[f"b_{density}"]
-        series["float"].append(r)
-        checks.append(within(NAME, f"(b) {density}: draft / (0.5 height), s.g. 0.5", r["ratio"],
-                             1.0, 0.05, note=f"max tilt {r['tilt_deg']:.2f} deg",
-                             params={k: r[k] for k in ("particles", "steps", "wall_s")}))
+    for dim, tag in ((2, ""), (3, "3d")):
+        for density in ("volume",) if quick else DENSITIES:
+            where = f"{density}" if dim == 2 else f"3D {density}"
+            r = done[f"a{tag}_{density}"]
+            series["fixed"].append(r)
+            checks.append(within(NAME, f"(a) {where}: fluid force / (rho0 g V)", r["ratio"],
+                                 1.0, 0.05, note=f"standard error of the mean {r['stderr']:.3f}",
+                                 params={k: r[k] for k in ("particles", "steps", "wall_s")}))
+            r = done[f"b{tag}_{density}"]
+            series["float"].append(r)
+            checks.append(within(NAME, f"(b) {where}: draft / (0.5 height), s.g. 0.5",
+                                 r["ratio"], 1.0, 0.05, note=f"max tilt {r['tilt_deg']:.2f} deg",
+                                 params={k: r[k] for k in ("particles", "steps", "wall_s")}))
     svals = s_values(quick)
     thresholds = []
     for density, ldens, bp in variants(quick):
@@ -341,8 +375,8 @@ def plot(series: dict, path) -> None:
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.5))
     ax = axes[0]
     for r in series["fixed"]:
-        ax.plot(r["t"], np.asarray(r["force"]) / r["reference"], label=f"{r['density']} "
-                f"summation (mean {r['ratio']:.3f})")
+        ax.plot(r["t"], np.asarray(r["force"]) / r["reference"], label=f"{r.get('dim', 2)}D, "
+                f"{r['density']} summation (mean {r['ratio']:.3f})")
     ax.axhline(1.0, color="k", lw=1, label="rho0 g V")
     ax.axhspan(0.95, 1.05, color="0.9", zorder=0)
     ax.set(xlabel="t (s)", ylabel="vertical fluid force / (rho0 g V)",
@@ -350,8 +384,8 @@ def plot(series: dict, path) -> None:
     ax.legend(fontsize=8)
     ax = axes[1]
     for r in series["float"]:
-        ax.plot(r["t"], r["draft_over_height"], label=f"{r['density']} summation "
-                f"(draft ratio {r['ratio']:.3f})")
+        ax.plot(r["t"], r["draft_over_height"], label=f"{r.get('dim', 2)}D, {r['density']} "
+                f"summation (draft ratio {r['ratio']:.3f})")
     ax.axhline(0.5, color="k", lw=1, label="analytic: 0.5 height")
     ax.set(xlabel="t (s)", ylabel="draft / box height", title="(b) free box, s.g. 0.5")
     ax.legend(fontsize=8)

@@ -13,6 +13,8 @@ its run directories alone:
 - ``archimedes``: ``validation.archimedes`` parts (a) buoyant force on a pinned box and (b)
   draft of a floating box, within :data:`ARCH_TOL` of Archimedes; (c) the sink threshold of
   the contracted box within :data:`SINK_TOL` of sqrt(0.7), all 2D.
+- ``archimedes_3d``: parts (a) and (b) in 3D (a 6 l cube; an 8 l high box 1.5 times as
+  wide), the same targets.
 - ``penetration``: every setting of ``validation.penetration`` (floor at -80 m), the model
   and its baseline, which differs from it in ``body.ldens = "off"`` alone. Targets: at most
   :data:`LEAK_MAX` leaked up to the design stretch, and where the baseline leaks more than
@@ -189,25 +191,46 @@ class Runner:
 
 # -- archimedes --------------------------------------------------------------
 
-def archimedes_problem(runner: Runner, keys: dict, quick: bool) -> dict:
-    """Parts (a), (b), (c) of the Archimedes case with the model's keys."""
+def _buoyancy(runner: Runner, keys: dict, quick: bool, dim: int, out: dict,
+              checks: dict) -> None:
+    """Archimedes (a) and (b) in ``dim`` dimensions into ``out`` and ``checks``."""
     density = keys["solver.density"]
-    out, checks = {}, {}
+    tag = "" if dim == 2 else "3D "
     for part in ("a", "b"):
-        run_dir = runner.run("archimedes", part, keys, lambda p=part: with_sets(
-            archimedes.scene(quick, part=p, density=density), expand(keys, 1)), {"part": part})
+        name = part if dim == 2 else f"{part}3d"
+        run_dir = runner.run("archimedes", name, keys, lambda p=part: with_sets(
+            archimedes.scene(quick, part=p, density=density, dim=dim), expand(keys, 1)),
+            {"part": part} if dim == 2 else {"part": part, "dim": dim})
         if run_info(run_dir)["status"] != "completed":
-            checks[f"({part}) completed"] = _check(run_info(run_dir)["status"], "completed")
+            checks[f"({part}) {tag}completed"] = _check(run_info(run_dir)["status"],
+                                                        "completed")
             continue
         m = archimedes.measure_run(run_dir, quick)
         out[part] = {k: m[k] for k in ("ratio", "particles", "steps", "wall_s")
                      if k in m}
         if part == "a":
             out[part]["stderr"] = m["stderr"]
-            checks["(a) |force / rho0 g V - 1|"] = _check(abs(m["ratio"] - 1.0), ARCH_TOL)
+            checks[f"(a) {tag}|force / rho0 g V - 1|"] = _check(abs(m["ratio"] - 1.0),
+                                                                ARCH_TOL)
         else:
             out[part]["tilt_deg"] = m["tilt_deg"]
-            checks["(b) |draft / half height - 1|"] = _check(abs(m["ratio"] - 1.0), ARCH_TOL)
+            checks[f"(b) {tag}|draft / half height - 1|"] = _check(abs(m["ratio"] - 1.0),
+                                                                   ARCH_TOL)
+
+
+def archimedes_3d_problem(runner: Runner, keys: dict, quick: bool) -> dict:
+    """Parts (a) and (b) of the Archimedes case in 3D with the model's keys."""
+    out, checks = {}, {}
+    _buoyancy(runner, keys, quick, 3, out, checks)
+    out["checks"] = checks
+    return out
+
+
+def archimedes_problem(runner: Runner, keys: dict, quick: bool) -> dict:
+    """Parts (a), (b), (c) of the Archimedes case with the model's keys, 2D."""
+    density = keys["solver.density"]
+    out, checks = {}, {}
+    _buoyancy(runner, keys, quick, 2, out, checks)
     svals, vel = archimedes.s_values(quick), []
     for s in svals:
         run_dir = runner.run("archimedes", f"c_s{s:g}", keys, lambda s=s: with_sets(
@@ -368,7 +391,7 @@ def story_checks(numbers: dict) -> dict:
 
 # -- the study ------------------------------------------------------------------
 
-PROBLEMS = ("archimedes", "penetration", "hanging", "extremes", "fig3")
+PROBLEMS = ("archimedes", "archimedes_3d", "penetration", "hanging", "extremes", "fig3")
 
 
 def _check(value, tolerance) -> dict:
@@ -391,7 +414,8 @@ def run_model(model: str, out: Path, quick: bool, problems=PROBLEMS, cache=None,
         if problem == "extremes":
             res["problems"][problem] = extremes_problem(runner, keys, quick, cache)
         else:
-            fn = {"archimedes": archimedes_problem, "penetration": penetration_problem,
+            fn = {"archimedes": archimedes_problem, "archimedes_3d": archimedes_3d_problem,
+                  "penetration": penetration_problem,
                   "hanging": hanging_problem, "fig3": fig3_problem}[problem]
             res["problems"][problem] = fn(runner, keys, quick)
     return res
