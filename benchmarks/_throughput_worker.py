@@ -44,6 +44,7 @@ def measure(cfg: dict) -> dict:
 
     import_s = time.perf_counter() - t0
     rss_import = peak_rss_bytes()
+    from telesph.provenance import relative_to_repo  # imported with telesph already
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -81,6 +82,7 @@ def measure(cfg: dict) -> dict:
         layer = numba.threading_layer()
     except ValueError:  # no parallel kernel ran
         layer = None
+    cache = os.environ.get("NUMBA_CACHE_DIR")  # recorded without the machine's folders
     return {
         "walls": cfg["walls"],
         "threads_requested": cfg["threads"],
@@ -88,8 +90,8 @@ def measure(cfg: dict) -> dict:
         "numba_threads": numba.get_num_threads(),
         "telesph_threads": telesph.get_threads(),
         "threading_layer": layer,
-        "numba_cache_dir": os.environ.get("NUMBA_CACHE_DIR"),
-        "telesph_file": telesph.__file__,
+        "numba_cache_dir": None if cache is None else relative_to_repo(cache),
+        "telesph_file": relative_to_repo(telesph.__file__),
         "fluid_particles": fluid,
         "wall_particles": sim.particles.count(PHASE_WALL),
         "dt_s": sim.dt,

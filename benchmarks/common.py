@@ -4,7 +4,8 @@ Every results JSON is built as ``{**metadata(...), "results": ...}`` so it
 records where and how its numbers were measured; the provenance in it is
 :func:`telesph.provenance.record`'s, and the files are written with
 :func:`telesph.provenance.write_json` / :func:`telesph.provenance.atomic_path`
-(re-exported here). The busy-machine check :func:`system_busy_cpu_s` is
+(re-exported here); a path in them is :func:`telesph.provenance.relative_to_repo`'s
+(re-exported too), never absolute. The busy-machine check :func:`system_busy_cpu_s` is
 :mod:`refcodes.workers`', shared with the reference-code runs.
 """
 
@@ -16,7 +17,11 @@ from pathlib import Path
 
 from refcodes.workers import system_busy_cpu_s  # noqa: F401  (re-exported for the studies)
 from telesph import provenance
-from telesph.provenance import atomic_path, write_json  # noqa: F401  (re-exported)
+from telesph.provenance import (  # noqa: F401  (re-exported)
+    atomic_path,
+    relative_to_repo,
+    write_json,
+)
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 

@@ -43,7 +43,13 @@ from telesph import scenefile  # noqa: E402
 from telesph.simulation import Simulation  # noqa: E402
 from telesph.sweep import run_sweep  # noqa: E402
 
-from .common import footer, metadata, source_fingerprint, write_json  # noqa: E402
+from .common import (  # noqa: E402
+    footer,
+    metadata,
+    relative_to_repo,
+    source_fingerprint,
+    write_json,
+)
 
 SCENE = Path(__file__).resolve().parent / "scenes" / "extremes_box.toml"
 BASE = {"body[0].k": 1e5, "body[0].d": 500.0, "material.viscosity": 0.1,
@@ -104,7 +110,7 @@ def run(out: Path, quick: bool) -> dict:
     for model in MODELS:
         mine, folder, threads = run_model(model, out, quick, factors, t_end)
         points += mine
-        folders[model] = str(folder)
+        folders[model] = relative_to_repo(folder, out)
         targets[model] = check(mine)
     results = {"points": points, "targets": targets,
                "models": {m: {"description": d, "sets": list(s)} for m, (d, s) in MODELS.items()}}

@@ -71,7 +71,14 @@ from refcodes.workers import (
     splash_env,
 )
 
-from .common import atomic_path, footer, metadata, source_fingerprint, write_json
+from .common import (
+    atomic_path,
+    footer,
+    metadata,
+    relative_to_repo,
+    source_fingerprint,
+    write_json,
+)
 
 NAME = "throughput"
 SPACING = 0.01  # fluid lattice spacing l, m
@@ -129,6 +136,14 @@ def probe_scene(geo: dict, walls: str) -> dict:
             "dt_cfl_s": dt_cfl, "dt_s": DT_SAFETY * dt_cfl,
             "sound_speed_m_per_s": float(sim.k.sound_speed),
             "viscosity_m2_per_s": float(sim.k.nu)}
+
+
+def _recorded(paths: str | None) -> str | None:
+    """A path list such as ``$PYTHONPATH`` (None: unset) as results record it: each entry
+    :func:`relative_to_repo`'s, joined by ``os.pathsep`` (empty entries kept)."""
+    if paths is None:
+        return None
+    return os.pathsep.join(relative_to_repo(p) if p else p for p in paths.split(os.pathsep))
 
 
 def _max_or_none(values) -> float | None:
@@ -610,9 +625,10 @@ def run(out: Path, quick: bool) -> dict:
                     for c in configs},
         "references": refs,
         "numba_num_threads": all_threads,
-        "numba_cache_dir": os.environ.get("NUMBA_CACHE_DIR"),
-        "python": sys.executable,
-        "pythonpath": os.environ.get("PYTHONPATH"),
+        # paths without the machine's folders (telesph.provenance.relative_to_repo)
+        "numba_cache_dir": _recorded(os.environ.get("NUMBA_CACHE_DIR")),
+        "python": relative_to_repo(sys.executable),
+        "pythonpath": _recorded(os.environ.get("PYTHONPATH")),
     }
 
     # 1. Cold compile: an empty numba cache. The clamp config runs every kernel the

@@ -46,6 +46,7 @@ from scipy.spatial import cKDTree
 
 from telesph import scenefile
 from telesph.metrics import SheetLeakCounter
+from telesph.provenance import relative_to_repo
 
 from .common import (
     circles,
@@ -66,19 +67,19 @@ LABELS = {"method": "method (L$^{dens}$ as shipped)",
 COLOURS = {"method": "C0", "conventional": "C3"}
 HELD, LEAKED, BODY = "#3a7fc4", "#e0301e", "#555555"
 
-# Parameters that differ from the paper (METHOD.md sections 2, 5, 7, 8 and the scene headers).
+# Parameters that differ from the paper (docs/method.md sections 2, 5, 7, 8 and the scene headers).
 DEVIATIONS_COMMON = [
     "k_press: not the paper's 2.2 (m/s)^2 but c^2 with c = 10 sqrt(2 g H) (derived from the "
-    "fluid height), so the fluid is weakly compressible (METHOD.md 2).",
+    "fluid height), so the fluid is weakly compressible (docs/method.md 2).",
     "Loading: the paper pours fluid in; here a block of fluid rests 0.25 l above the membrane "
     "at t = 0 and gravity is ramped from 0 to 6 m/s^2 over 20 s (quasi-static loading, a calm "
-    "start; a full-gravity drop makes the membrane a trampoline, METHOD.md 8).",
+    "start; a full-gravity drop makes the membrane a trampoline, docs/method.md 8).",
     "h_spr = 2.1 body spacings (the paper's 2.1 l_avr read as the body's own spacing, "
-    "METHOD.md 7.7).",
+    "docs/method.md 7.7).",
     "The body model and fluid keys are the defaults (docs/body_models.md, docs/defaults.md): "
     "L^dens rest_volume_hybrid (the rest volume follows 1/L^dens where the membrane is "
     "compressed, the threshold toward fluid alone falls where it is stretched), no body-body "
-    "SPH pressure (the literal reading self-pressurises the stretched membrane, METHOD.md "
+    "SPH pressure (the literal reading self-pressurises the stretched membrane, docs/method.md "
     "7.6), rest-volume summation, cubic spline at 2 l, Tait, artificial viscosity 0.5.",
 ]
 
@@ -428,7 +429,8 @@ def make_one(out: Path, setup: Setup, threads: int = 1) -> list[Path]:
     write_provenance(prov, {
         "figure": setup.stem, "scene": setup.scene, "overrides": list(setup.sets),
         "models": {m: {"overrides": list(setup.sets) + list(MODELS[m]),
-                       "run_dir": str(dirs[m]), **walls[m], **summary(res[m])} for m in MODELS},
+                       "run_dir": relative_to_repo(dirs[m], out), **walls[m],
+                       **summary(res[m])} for m in MODELS},
         "scene_params": params, "snapshot_times_s": list(setup.times), "leak_margin_m": MARGIN,
         "leak_bin_m": L_FLUID, "caption": text,
         "deviations_from_paper": setup.deviations + DEVIATIONS_COMMON})

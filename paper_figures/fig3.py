@@ -44,6 +44,7 @@ from scipy.spatial import ConvexHull
 
 from telesph import scenefile
 from telesph.actuation import force_at
+from telesph.provenance import relative_to_repo
 
 from .common import (
     Frame,
@@ -99,9 +100,9 @@ Parameters that differ from the paper, and why (from the scene file's header):
   inflate) are set for these springs to reach areas of about 0.36 and 1.22 of rest.
 - The squeeze is released before the box lands: a box resting flat on the floor has no
   water under it in SPH and stays there (suction).
-- h_spr = 2.4 body spacings (the paper's 2.4 l_avr read as the body's spacing, METHOD.md 7.7).
+- h_spr = 2.4 body spacings (the paper's 2.4 l_avr read as the body's spacing, docs/method.md 7.7).
 - The box is free to rotate. An upright square of specific gravity 0.7 is unstable in 2D
-  (METHOD.md 9), and it tips once it floats at the surface for a while (see the tilt panel):
+  (docs/method.md 9), and it tips once it floats at the surface for a while (see the tilt panel):
   the paper's story does not depend on it, but the tipped box floats a little higher."""
 
 QUICK_DEVIATIONS = """\
@@ -401,8 +402,8 @@ def make(out: Path, quick: bool) -> list[Path]:
     prov = d / "fig3_provenance.json"
     write_provenance(prov, {
         "figure": "fig3", "quick": quick, "scene": SCENE, "overrides": sets,
-        "run_dir": str(run_dir), "run_wall_s": result.wall_s, "make_run_wall_s": wall_run,
-        "steps": result.steps, "threads": info.get("threads"),
+        "run_dir": relative_to_repo(run_dir, d), "run_wall_s": result.wall_s,
+        "make_run_wall_s": wall_run, "steps": result.steps, "threads": info.get("threads"),
         "particles": info.get("particles"), "dt_min_s": float(dt.min()),
         "dt_max_s": float(dt.max()), "schedule": {"times": list(times),
                                                    "forces": list(sc.actuation[0].forces)},

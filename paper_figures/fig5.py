@@ -52,6 +52,7 @@ from scipy import ndimage
 
 from telesph import scenefile
 from telesph.actuation import force_at
+from telesph.provenance import relative_to_repo
 
 from .common import (
     Frame,
@@ -94,7 +95,7 @@ Parameters that differ from the paper, and why (from the scene files' headers):
   (2D: damping ratio 0.43 for one spring; with d = 3000 the bell kept flapping after each
   pulse and shot to the surface; 3D: the largest d whose time-step limit is not below the
   springs').
-- The muscle's force and pulse schedule are the scenes' own (METHOD.md 5 has no numbers for
+- The muscle's force and pulse schedule are the scenes' own (docs/method.md 5 has no numbers for
   them): 4e5 N per spring (3D: 4e4 N; both 0.4 m x k), which contracts the muscle's springs by
   18-19 % on average, in 1 s pulses every 4 s from t = 6 s (3D: every 3 s from t = 5 s).
 - Cubic spline kernel at support 2 l, not the paper's Mueller kernels at 1.5 l: at 1.5 l this
@@ -584,7 +585,7 @@ def render(d: Path, scene: str, sets: list[str], tag: str, quick: bool,
     write_provenance(prov, {
         "figure": stem, "quick": quick, "scene": scene, "overrides": sets,
         "control_overrides": sets + [CONTROL_SET],
-        "run_dirs": {k: str(v[0]) for k, v in runs.items()},
+        "run_dirs": {k: relative_to_repo(v[0], d) for k, v in runs.items()},
         "run_wall_s": {k: v[1]["wall_s"] for k, v in runs.items()}, "make_run_wall_s": wall,
         "steps": {k: v[1]["steps"] for k, v in runs.items()}, "threads": info.get("threads"),
         "particles": info.get("particles"), "dt_min_s": float(dt.min()),

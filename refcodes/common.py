@@ -10,6 +10,7 @@ its code's.
 from __future__ import annotations
 
 import json
+import os
 import resource
 import sys
 
@@ -64,6 +65,19 @@ def package_version(dist: str) -> str | None:
         return metadata.version(dist)
     except metadata.PackageNotFoundError:
         return None
+
+
+def recorded_argv(argv: list[str], folder: str) -> list[str]:
+    """``argv`` as results record it: the worker's temporary ``folder`` (removed after the
+    run) by its name alone, so no absolute path of the machine gets into a results file.
+
+    :func:`telesph.provenance.relative_to_repo`'s rule for a folder outside the repository;
+    a worker does not import telesph (its import would count in the worker's timings).
+    """
+    folder = os.path.normpath(folder)
+    name = os.path.basename(folder)
+    return [name + a[len(folder):] if a == folder or a.startswith(folder + os.sep) else a
+            for a in argv]
 
 
 def worker_main(measure_fn, argv: list[str], usage: str | None) -> int:

@@ -47,7 +47,7 @@ import sys
 import tempfile
 import time
 
-from refcodes.common import package_version, worker_main
+from refcodes.common import package_version, recorded_argv, worker_main
 
 G = 9.81
 RHO0 = 1000.0  # the example's rest density, kg/m^3
@@ -138,7 +138,7 @@ def measure(cfg: dict) -> dict:
         "code": "PySPH",
         "version": package_version("pysph"),
         "example": "pysph.examples.dam_break_2d (scheme wcsph)",
-        "argv": argv,
+        "argv": recorded_argv(argv, folder),
         "dx_m": dx,
         "fluid_particles": int(fluid.get_number_of_particles()),
         "boundary_particles": int(boundary.get_number_of_particles()),

@@ -39,7 +39,13 @@ import sys
 import tempfile
 import time
 
-from refcodes.common import neighbour_counts, package_version, peak_rss_bytes, worker_main
+from refcodes.common import (
+    neighbour_counts,
+    package_version,
+    peak_rss_bytes,
+    recorded_argv,
+    worker_main,
+)
 
 FLUID_VOLUME_M3 = 1.228 * 1.0 * 0.55  # dam_break_3d's column
 
@@ -168,7 +174,7 @@ def measure(cfg: dict) -> dict:
         "dx_m": dx,
         "dx_search": chosen,
         "hdx": hdx,
-        "argv": argv,
+        "argv": recorded_argv(argv, folder),
         "dt_s": info["dt_s"],
         "steps": steps,
         "warmup_steps": warm,

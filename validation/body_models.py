@@ -62,6 +62,7 @@ from pathlib import Path
 import numpy as np
 
 from telesph import profiles, scenefile
+from telesph.provenance import relative_to_repo
 from telesph.scene import SceneError
 
 from . import archimedes, penetration
@@ -165,7 +166,8 @@ class Runner:
     writing is waited for, then measured."""
 
     def __init__(self, out: Path, fresh: bool = True, done: set | None = None):
-        self.root = Path(out) / "runs" / NAME
+        self.out = Path(out)  # the results file's folder
+        self.root = self.out / "runs" / NAME
         self.fresh = fresh
         self.done = set() if done is None else done  # run directories run in this process
 
@@ -261,7 +263,7 @@ def _membrane(runner: Runner, problem: str, s: dict, keys: dict, quick: bool, la
             "peak_stretch", "lowest_body_y", "first_leak_stretch", "breach_stretch",
             "n_fluid", "wall_s", "diverged", "design")
     return {k: r[k] for k in keep} | {"t": r["t"].tolist(), "leaked": r["leaked"].tolist(),
-                                       "run_dir": str(run_dir)}
+                                       "run_dir": relative_to_repo(run_dir, runner.out)}
 
 
 def penetration_problem(runner: Runner, keys: dict, quick: bool) -> dict:

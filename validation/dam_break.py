@@ -51,6 +51,7 @@ import numpy as np
 
 from telesph import scenes
 from telesph.metrics import clustered_front
+from telesph.provenance import relative_to_repo
 
 from .common import at_most
 from .runs import execute, frames, params_of, run_info, scene_of, with_sets
@@ -110,7 +111,7 @@ def measure_run(run_dir: Path) -> dict:
     return {"cells": rec["params"]["cells"], "spacing": spacing, "T": np.array(T),
             "Z": np.array(Z), "Z_clustered": np.array(Zc),
             "particles": int(info["particles"]["fluid"]), "steps": info["steps"],
-            "wall_s": info["wall_s"], "run_dir": str(run_dir)}
+            "wall_s": info["wall_s"], "run_dir": relative_to_repo(run_dir)}
 
 
 def front(cells: int, walls: str = "free_slip", material: dict | None = None,

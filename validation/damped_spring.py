@@ -41,6 +41,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from telesph import Domain, Material, Scene, Simulation, Solver, Walls
+from telesph.provenance import relative_to_repo
 from telesph.scene import Body
 
 from .common import at_most, within
@@ -202,7 +203,7 @@ def measure_run(run_dir: Path) -> dict:
     out = {"t": d["t"], "e_sim": e_sim, "e_ref": e_ref, "t_frames": np.array(t_frames),
            "x_end": np.array(x_end), "x_ref": x_ref[at], "e0": e_ref[0], "period": period,
            "dt": dt, "d": body.d, "m": m, "zeta": rec["params"].get("zeta"),
-           "steps": int(d["step"][-1]), "run_dir": str(run_dir)}
+           "steps": int(d["step"][-1]), "run_dir": relative_to_repo(run_dir)}
     if n_moving == 1:
         # The stored v after step s is v_(s-1/2); v at t_s is the mean of v_(s-1/2) and
         # v_(s+1/2): the one moving particle's from the momentum column

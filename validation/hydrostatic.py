@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from telesph import Scene, scenes
+from telesph.provenance import relative_to_repo
 
 from .common import at_most
 from .runs import by_id, frames, run_all, run_info, scene_of, steps_table, with_sets
@@ -148,7 +149,8 @@ def measure_run(run_dir: Path, window: float = WINDOW) -> dict:
             "mean_density_error": float(np.mean(np.abs(rho[below] / rho0 - 1))),
             "ke_over_mgH": kinetic / (mass * G * H), "samples": len(samples),
             "particles": int(fluid.sum()), "steps": info["steps"], "wall_s": info["wall_s"],
-            "run_dir": str(run_dir), "z": z.tolist(), "p": p.tolist(), "p_ref_slope": rho0 * G}
+            "run_dir": relative_to_repo(run_dir), "z": z.tolist(), "p": p.tolist(),
+            "p_ref_slope": rho0 * G}
 
 
 def runs(quick: bool) -> list[tuple[str, dict]]:

@@ -63,7 +63,7 @@ Targets, for the shipped model (``default``):
 2. in every setting where ``off`` leaks more than 1 % of the fluid, the
    shipped model's largest leaked count at most 0.1 x that of ``off``,
    whatever stretch it reached (``series["targets"]`` flags the settings
-   where it went beyond the design stretch: there METHOD.md section 8
+   where it went beyond the design stretch: there docs/method.md section 8
    expects L^dens only to delay the breach).
 
 Until the body-model study the case ran three L^dens variants and checked
@@ -95,6 +95,7 @@ import numpy as np
 
 from telesph import scenefile
 from telesph.metrics import SheetLeakCounter
+from telesph.provenance import relative_to_repo
 
 from .common import at_most
 from .runs import Frame, by_id, execute, frames, params_of, run_info, scene_of, set_items
@@ -229,7 +230,7 @@ def measure_run(run_dir: Path) -> dict:
         diverged = {"t": info["t"], "message": str(info["error"]).splitlines()[0]}
     out = {**s, "variant": rec["params"]["variant"], "n_fluid": n_fluid,
            "wall_s": info["wall_s"], "steps": info["steps"], "diverged": diverged,
-           "design": L_FLUID / s["spacing"], "run_dir": str(run_dir),
+           "design": L_FLUID / s["spacing"], "run_dir": relative_to_repo(run_dir),
            **{k: np.asarray(v) for k, v in cols.items()}}
     out.update(summarise(out))
     return out

@@ -5,7 +5,8 @@ The one implementation of both for the package and the studies
 provenance block every results file starts with, :func:`atomic_path` /
 :func:`atomic_write` write any file under a temporary name in the same
 folder and ``os.replace`` it onto the target, and :func:`write_json` writes
-JSON that way.
+JSON that way. :func:`relative_to_repo` is how a results file records a path
+(a run directory, a scene file): relative to the repository root, never absolute.
 """
 
 from __future__ import annotations
@@ -83,6 +84,52 @@ def git_commit(root: Path = PACKAGE_DIR) -> str | None:
     except (OSError, subprocess.SubprocessError):
         return None
     return (head + ("-dirty" if status.strip() else "")) if head else None
+
+
+def repo_root(start: Path = PACKAGE_DIR) -> Path | None:
+    """The root of the git checkout holding ``start``: the nearest folder at or above it
+    with a ``.git`` (a folder, or a worktree's file); None outside a checkout (a wheel)."""
+    start = Path(start).resolve()
+    for folder in (start, *start.parents):
+        if (folder / ".git").exists():
+            return folder
+    return None
+
+
+REPO_ROOT = repo_root()  # the package's checkout (None when installed from a wheel)
+
+
+def _relative(path: str | os.PathLike, folder: str | os.PathLike | None) -> str | None:
+    """``path`` relative to ``folder`` (POSIX separators) when inside it, else None; both
+    as given (absolute) and with links resolved, so a linked folder still matches."""
+    if folder is None:
+        return None
+    folders = dict.fromkeys((Path(os.path.abspath(folder)), Path(folder).resolve()))
+    paths = dict.fromkeys((Path(os.path.abspath(path)), Path(path).resolve()))
+    for f in folders:
+        for p in paths:
+            if p.is_relative_to(f):
+                return p.relative_to(f).as_posix()
+    return None
+
+
+def relative_to_repo(path: str | os.PathLike, base: str | os.PathLike | None = None,
+                     root: str | os.PathLike | None = REPO_ROOT) -> str:
+    """``path`` as a results file records it: never the machine's absolute path.
+
+    Relative to the repository root ``root`` (default :data:`REPO_ROOT`, the package's
+    checkout) when ``path`` is inside it, e.g. ``validation/output/runs/...`` (``.`` for
+    the root itself); else relative to ``base`` (the results file's folder) when inside
+    that (a study whose ``--out`` is outside the checkout); else its last component alone
+    (a temporary folder, an interpreter outside the checkout). POSIX separators; a
+    relative ``path`` is taken from the current folder. A reader resolves a recorded path
+    against the repository root when the results file is inside the repository, else
+    against the results file's folder.
+    """
+    rel = _relative(path, root)
+    if rel is None:
+        rel = _relative(path, base)
+    return Path(os.path.abspath(path)).name if rel is None else rel
 
 
 def utc_now() -> str:

@@ -568,12 +568,21 @@ def _progress(total: int, done: int, enabled: bool):
     return tqdm(total=total, initial=done, unit="run", disable=not enabled, desc="sweep")
 
 
+def _scene_text(scene: str, out: Path) -> str:
+    """The scene as ``sweep.json`` records it: a built-in name as it is, a file's path
+    relative to the repository (or to ``out``; :func:`provenance.relative_to_repo`)."""
+    path = Path(scene)
+    if path.suffix == ".toml" or path.exists():  # a file, as scenefile.read_raw tells
+        return provenance.relative_to_repo(path, out)
+    return scene
+
+
 def _write_outputs(out, scene, sets, grid, zipped, repeat, fns, steps, t_end, dask, workers,
                    threads, tasks, rows, keys) -> list[dict]:
     ordered = [rows[t.name] for t in tasks if t.name in rows]
     write_table(out / "sweep.csv", ordered, keys)
-    meta = {"scene": scene, "sets": list(sets), "grid": {k: [_value_text(v) for v in vs]
-                                                          for k, vs in grid.items()},
+    meta = {"scene": _scene_text(scene, out), "sets": list(sets),
+            "grid": {k: [_value_text(v) for v in vs] for k, vs in grid.items()},
             "zip": zipped, "repeat": repeat, "metrics": list(fns), "steps": steps,
             "t_end": t_end, "backend": f"dask {dask}" if dask else "local process pool",
             "workers": workers, "threads_per_run": threads, "variants": len(tasks),
