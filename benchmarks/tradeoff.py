@@ -77,13 +77,13 @@ PRESET_KEYS = ("solver.kernel", "solver.support_ratio", "solver.pressure_force",
 _SECTIONS = {"solver": Solver(), "material": Material(), "walls": Walls()}
 # The shipped defaults: whatever the scene schema gives a key nobody set.
 DEFAULT = {k: getattr(_SECTIONS[k.split(".")[0]], k.split(".")[1]) for k in PRESET_KEYS}
-# The paper's choices (../shared/METHOD.md), those of telesph.profiles' paper profile among
+# The paper's choices (docs/method.md), those of telesph.profiles' paper profile among
 # the preset keys (its body keys are left out); the paper gives no time step and no precision.
 PAPER = {k: v for k, v in PROFILES["paper"].items() if k in PRESET_KEYS}
 PAPER_SOURCES = {
     **{k: SOURCES["paper"][k] for k in PAPER},
     "walls.model": SOURCES["paper"]["walls.model"] + "; only where the case has walls",
-    "solver.cfl": "not given by the paper (METHOD.md 7.8): the default",
+    "solver.cfl": "not given by the paper (docs/method.md 7.8): the default",
     "solver.precision": "not given by the paper: the default",
 }
 # The validation cases' own setups (validation/hydrostatic.py TARGET, validation/archimedes.py

@@ -143,7 +143,7 @@ def test_settled_column_pressure_gradient_is_rho_g_with_consistent_force(walls):
 
 @pytest.mark.parametrize("kernel,ratio", [("cubic_spline", 2.0), ("muller", 1.5)])
 def test_paper_pressure_force_needs_twice_the_pressure(kernel, ratio):
-    """METHOD.md 2: the paper's (5) gives half the gradient, so the column settles at ~2x."""
+    """docs/method.md 2: the paper's (5) gives half the gradient, so the column settles at ~2x."""
     paper = settled_slope(kernel, ratio, "paper", "clamp")
     consistent = settled_slope(kernel, ratio, "consistent", "clamp")
     assert paper / consistent == pytest.approx(2.0, abs=0.15)

@@ -1,4 +1,4 @@
-"""Every kernel integrates as METHOD.md section 2 says, in 2D and 3D."""
+"""Every kernel integrates as docs/method.md section 2 says, in 2D and 3D."""
 
 import math
 
@@ -70,7 +70,7 @@ def test_kernels_vanish_at_and_beyond_support(family):
 
 
 def test_gradient_deficiency_on_lattice_matches_method():
-    """METHOD.md 2: sum_j V_j (x_j - x_i) dW/dx on a lattice, spiky at 1.5 l: 0.66 (2D)."""
+    """docs/method.md 2: sum_j V_j (x_j - x_i) dW/dx on a lattice, spiky at 1.5 l: 0.66 (2D)."""
     l = 1.0
     for dim, family, ratio, expected in [(2, "muller", 1.5, 0.66), (3, "muller", 1.5, 0.68),
                                          (2, "cubic_spline", 2.0, 1.01),

@@ -187,7 +187,7 @@ def test_show_prints_the_profile_header(capsys):
                  "--set", "walls.model=particles"]) == 0
     out = capsys.readouterr().out
     lines = out.splitlines()
-    assert lines[0] == '# profile "paper": the paper\'s literal choices (METHOD.md)'
+    assert lines[0] == '# profile "paper": the paper\'s literal choices (docs/method.md)'
     assert lines[1].startswith('# set by the profile: solver.kernel = "muller"')
     assert 'solver.pressure_force = "paper"' in lines[1]
     assert lines[2] == ('# kept the scene\'s own: walls.model = "particles" (the profile\'s: '

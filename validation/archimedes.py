@@ -3,7 +3,7 @@
 Paper units (l = 1 m fluid spacing, g = 6 m/s^2, rho0 = 1000 kg/m^3), 2D,
 body spacing l_b = 0.5 l, stiff springs (k = 4e5 N/m, h_spr = 2.4), the
 cubic spline at h = 2 l, boundary-particle walls, nu = 1.5 m^2/s. Each part
-runs with both density formulations (METHOD.md 7.2: ``mass`` summation, the
+runs with both density formulations (docs/method.md 7.2: ``mass`` summation, the
 paper's, with L^dens in body-fluid pairs, and ``volume``, rest-volume
 summation, with the shipped body model, L^dens ``rest_volume_hybrid``).
 

@@ -94,7 +94,7 @@ def add_wall_particles(scene: Scene, k: Constants, particles: Particles) -> None
 
 
 def body_mass(scene: Scene, k: Constants, body: Body) -> tuple[float, float]:
-    """Particle mass (kg) and base rest density (kg/m^3) of a body (METHOD.md 7.1).
+    """Particle mass (kg) and base rest density (kg/m^3) of a body (docs/method.md 7.1).
 
     ``material.mass = "spacing"``: m = s rho0 l_b^d, rest density s rho0 (the
     natural reading). ``"lattice"``: m = s m_f (l_b / l)^d, so that body and

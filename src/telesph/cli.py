@@ -158,7 +158,7 @@ def parser() -> argparse.ArgumentParser:
                        help="override a scene key, e.g. --set solver.dt=1e-4 (repeatable)")
         q.add_argument("--profile", metavar="NAME",
                        help="a named set of scene keys: paper (the paper's literal choices, "
-                       "METHOD.md) or default; fills the keys it fixes that the scene and "
+                       "docs/method.md) or default; fills the keys it fixes that the scene and "
                        "--set do not set (as --set profile=NAME before the other --set)")
 
     q = sub.add_parser("run", help="run a scene into a run directory")

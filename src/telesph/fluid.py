@@ -15,7 +15,7 @@ Modes, passed as small ints so that one compiled signature serves them all:
 - eos: 0 = linear p = k (rho - rho0) (4); 1 = Tait p = B ((rho/rho0)^gamma - 1),
   B = rho0 c^2 / gamma (Becker & Teschner 2007). ``clamp`` sets p >= 0.
 - pressure force: 0 = the paper's (5), sum_j m_j (p_i + p_j) / (2 rho_j) grad W
-  (half the pressure gradient, see METHOD.md 2); 1 = the consistent
+  (half the pressure gradient, see docs/method.md 2); 1 = the consistent
   symmetric form -rho_i sum_j m_j (p_i/rho_i^2 + p_j/rho_j^2) grad W.
 """
 

@@ -3,7 +3,7 @@
 A profile maps dotted key paths of the scene schema (``solver.kernel``; a path
 through a list section, ``body.ldens``, means that key of every entry) to
 values. ``paper`` holds the paper's literal choices, each with its source in
-``METHOD.md``; ``default`` lists the same keys with the schema's shipped
+``docs/method.md``; ``default`` lists the same keys with the schema's shipped
 defaults (read from the dataclasses, so it always equals them).
 
 In a scene file (``profile = "paper"``) or with ``--profile paper``,
@@ -22,29 +22,29 @@ from dataclasses import MISSING, Field, dataclass, fields, is_dataclass
 
 from .scene import Scene, SceneError
 
-# (key path, value, source in ../shared/METHOD.md); the order is the order of the reports
+# (key path, value, source in docs/method.md); the order is the order of the reports
 _PAPER = (
     ("solver.kernel", "muller",
-     "poly6 / spiky / viscosity Laplacian (Mueller 2003), METHOD.md 1-2"),
-    ("solver.support_ratio", 1.5, "r_e = 1.5 l_avr, METHOD.md 2"),
-    ("solver.pressure_force", "paper", "Eq. (5), half the pressure gradient, METHOD.md 2"),
-    ("solver.density", "mass", "mass summation, Eq. (3), METHOD.md 7.2"),
-    ("material.eos", "linear", "linear p = k_press (rho - rho0), Eq. (4), METHOD.md 2"),
-    ("walls.model", "clamp", "put back on the wall, v = 0 (3.1.2), METHOD.md 2"),
+     "poly6 / spiky / viscosity Laplacian (Mueller 2003), docs/method.md 1-2"),
+    ("solver.support_ratio", 1.5, "r_e = 1.5 l_avr, docs/method.md 2"),
+    ("solver.pressure_force", "paper", "Eq. (5), half the pressure gradient, docs/method.md 2"),
+    ("solver.density", "mass", "mass summation, Eq. (3), docs/method.md 7.2"),
+    ("material.eos", "linear", "linear p = k_press (rho - rho0), Eq. (4), docs/method.md 2"),
+    ("walls.model", "clamp", "put back on the wall, v = 0 (3.1.2), docs/method.md 2"),
     ("material.artificial_viscosity", 0.0,
-     "no artificial viscosity: the forces are (5) and (6) alone (3.1), METHOD.md 2"),
+     "no artificial viscosity: the forces are (5) and (6) alone (3.1), docs/method.md 2"),
     ("body.damper", "upwind",
-     "upwind dl: predicted length minus the current one (3.2.1), METHOD.md 3"),
+     "upwind dl: predicted length minus the current one (3.2.1), docs/method.md 3"),
     ("body.ldens", "literal",
-     "step 5 read literally: the lowered threshold in all pairs (3.3), METHOD.md 4, 7.6"),
+     "step 5 read literally: the lowered threshold in all pairs (3.3), docs/method.md 4, 7.6"),
     ("body.body_pressure", True,
-     "read literally, body particles are SPH particles in every pair (3.3), METHOD.md 4, 7.6"),
+     "read literally, body particles are SPH particles in every pair (3.3), docs/method.md 4, 7.6"),
     ("body.h_spr_of", "body",
-     "h_spr in the body's own initial spacing (3.2.1), METHOD.md 3, 7.7"),
+     "h_spr in the body's own initial spacing (3.2.1), docs/method.md 3, 7.7"),
 )
 
 DESCRIPTIONS = {"default": "the validated defaults",
-                "paper": "the paper's literal choices (METHOD.md)"}
+                "paper": "the paper's literal choices (docs/method.md)"}
 
 
 def _section_class(cls: type, name: str) -> type:

@@ -187,7 +187,9 @@ class Body:
     cap_angle: float = key(90.0, "deg", "cap: half-angle from the upward pole", lo=0.0,
                            lo_open=True, hi=180.0)
     file: str = key("", doc="points: a mesh file meshio reads; its points are the particles")
-    specific_gravity: float = key(1.0, doc="s: mass s rho0 l_b^d, base rest density s rho0 "
+    specific_gravity: float = key(1.0, doc="s: the body's density over the fluid's rho0; "
+                                  "its particles' mass and base rest density follow "
+                                  "material.mass (docs/method.md 7.1) "
                                   "(at most 1000: a body particle's mass enters the fluid's "
                                   "pressure sum, and far above the fluid's it makes the fluid's "
                                   "step vanish)", lo=0.0, lo_open=True, hi=1000.0)
@@ -202,10 +204,11 @@ class Body:
     ldens: str = key("rest_volume_hybrid", doc="where the stretch-lowered threshold acts: "
                      "rest_volume_hybrid (the validated body model, docs/body_models.md: "
                      "where compressed, L^dens > 1, the rest volume of a body particle / "
-                     "L^dens in every density sum; where stretched the threshold toward "
-                     "fluid alone lowered by L^dens; needs solver.density = volume), "
-                     "rest_volume (the rest volume / L^dens everywhere, the threshold "
-                     "toward fluid lowered; needs solver.density = volume), body_fluid "
+                     "L^dens in every density sum; where stretched the volume kept and the "
+                     "threshold alone lowered by L^dens (toward bodies too, which matters "
+                     "only with body_pressure); needs solver.density = volume), "
+                     "rest_volume (the rest volume / L^dens everywhere and the threshold "
+                     "lowered; needs solver.density = volume), body_fluid "
                      "(the threshold lowered in body-fluid "
                      "pairs only), literal (in all pairs; needs body_pressure), off (the "
                      "conventional mass-spring model)", choices=tuple(LDENS_EFFECT))
@@ -300,7 +303,7 @@ class Scene:
     name: str = key("scene", doc="the scene's name")
     profile: str = key("default", doc="a named set of the keys a choice of method fixes: "
                        "default (the validated defaults) or paper (the paper's literal "
-                       "choices, METHOD.md; telesph.profiles lists the keys); in a scene file "
+                       "choices, docs/method.md; telesph.profiles lists the keys); in a scene file "
                        "or --profile: fills the keys the paper fixes that the scene does not "
                        "set; in code: telesph.profiles.apply", choices=("default", "paper"))
 

@@ -1,4 +1,4 @@
-"""The step as a plan of stages, in the paper's step order (METHOD.md 4).
+"""The step as a plan of stages, in the paper's step order (docs/method.md 4).
 
 Each stage names the paper steps it implements, which particles it touches
 (F fluid, T body, W wall), why the scene needs it, and what it reads and
