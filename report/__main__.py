@@ -1,0 +1,115 @@
+"""``python -m report [all|docs|check] [--quick] [--out DIR]``.
+
+- ``all`` (default): regenerate every result at the current commit, then the documents:
+  ``python -m validation`` (every case), ``python -m validation.defaults``,
+  ``python -m validation.body_models``, ``python -m paper_figures all`` and
+  ``python -m benchmarks all``, each in its own process, in that order; then ``docs``.
+  With ``--quick`` (the tests' coarse versions) the results and documents go to ``--out``
+  (default: a fresh temporary folder), never over the committed ones.
+- ``docs``: write ``docs/validation.md``, ``docs/paper_figures.md`` and
+  ``docs/performance.md`` from the result files already there, and the README's options
+  table from the scene schema.
+- ``check``: exit 1 naming every committed document that differs from what ``docs`` would
+  write (the test suite runs this).
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+from . import figures_doc, performance_doc, readme, validation_doc
+from .common import DOCS, ROOT
+
+DOCUMENTS = {"validation.md": validation_doc.generate, "paper_figures.md": figures_doc.generate,
+             "performance.md": performance_doc.generate}
+SOURCES = {"validation.md": "validation", "paper_figures.md": "paper_figures",
+           "performance.md": "benchmarks"}  # a --quick run's subfolders of --out
+
+
+def commands(quick: bool, out: Path | None) -> list[list[str]]:
+    """The command lines that regenerate every result, in order."""
+    q = ["--quick"] if quick else []
+
+    def to(sub: str) -> list[str]:
+        return ["--out", str(out / sub)] if out else []
+
+    return [["-m", "validation", *q, *to("validation")],
+            ["-m", "validation.defaults", *q, *to("validation")],
+            ["-m", "validation.body_models", *q, *to("validation")],
+            ["-m", "paper_figures", "all", *q, *to("paper_figures")],
+            ["-m", "benchmarks", "all", *q, *to("benchmarks")]]
+
+
+def documents(results: Path | None = None, folder: Path = DOCS) -> dict[str, str]:
+    """Every generated document's text, by file name, for ``folder``: from the committed
+    results, or from ``results/{validation,paper_figures,benchmarks}`` (a --quick run's)."""
+    out = {}
+    for name, fn in DOCUMENTS.items():
+        src = None if results is None else results / SOURCES[name]
+        out[name] = fn(docs=folder) if src is None else fn(src, folder)
+    return out
+
+
+def write_docs(results: Path | None = None, folder: Path = DOCS) -> list[Path]:
+    """Write the documents into ``folder``."""
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for name, text in documents(results, folder).items():
+        (folder / name).write_text(text)
+        paths.append(folder / name)
+    return paths
+
+
+def stale(folder: Path = DOCS) -> list[str]:
+    """The documents in ``folder`` that differ from what the result files give, and
+    ``README.md`` if its generated block differs from the schema's."""
+    bad = [name for name, text in documents().items()
+           if not (folder / name).exists() or (folder / name).read_text() != text]
+    text = readme.README.read_text()
+    return bad + (["../README.md"] if readme.refresh(text) != text else [])
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m report", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("what", nargs="?", default="all", choices=("all", "docs", "check"))
+    parser.add_argument("--quick", action="store_true", help="coarse results into --out")
+    parser.add_argument("--out", type=Path, default=None, help="results folder of --quick")
+    args = parser.parse_args(argv)
+    if args.what == "check":
+        bad = stale()
+        for name in bad:
+            print(f"docs/{name} differs from what `python -m report docs` writes from the "
+                  "committed results")
+        return 1 if bad else 0
+    if args.what == "all":
+        out = args.out
+        if args.quick and out is None:
+            out = Path(tempfile.mkdtemp(prefix="telesph-report-"))
+        if out is not None and not args.quick:
+            parser.error("--out is for --quick; the full results go where they are committed")
+        for cmd in commands(args.quick, out):
+            print("==", "python", " ".join(cmd), flush=True)
+            rc = subprocess.call([sys.executable, *cmd], cwd=ROOT)
+            if rc not in (0, 1):  # 1: a check missed, which the documents show
+                print(f"`python {' '.join(cmd)}` failed (exit {rc})", file=sys.stderr)
+                return rc
+        if args.quick:
+            for p in write_docs(out, out / "docs"):
+                print(p)
+            print(f"quick results and documents in {out}; the committed ones are left as "
+                  "they are")
+            return 0
+    for p in write_docs():
+        print(p.relative_to(ROOT))
+    readme.README.write_text(readme.refresh(readme.README.read_text()))
+    print(readme.README.relative_to(ROOT))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,76 @@
+"""``docs/paper_figures.md``: every paper figure with its caption and provenance.
+
+The figures, captions and provenance files are what ``python -m paper_figures`` writes to
+``paper_figures/output/``; this page shows each figure with its caption (which carries the
+measured numbers and the story checks) and the commit it was made at.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .common import DOCS, GENERATED, ROOT, load, provenance_line, rel
+
+OUT = ROOT / "paper_figures" / "output"
+# (title, figure, caption, provenance), paths under paper_figures/output
+FIGURES = (
+    ("Fig. 2, 3D: fluid on a rubber membrane, with and without L^dens", "fig2.png",
+     "fig2_caption.txt", "fig2.json"),
+    ("Fig. 2, 2D companion", "fig2_2d.png", "fig2_2d_caption.txt", "fig2_2d.json"),
+    ("Fig. 3: the telescopic box squeezed and inflated", "fig3/fig3.png",
+     "fig3/fig3_caption.txt", "fig3/fig3_provenance.json"),
+    ("Fig. 5, 2D: the jellyfish", "fig5/fig5.png", "fig5/fig5_caption.txt",
+     "fig5/fig5_provenance.json"),
+    ("Fig. 5, 3D: the jellyfish", "fig5/fig5_3d.png", "fig5/fig5_3d_caption.txt",
+     "fig5/fig5_3d_provenance.json"),
+)
+TIMING = ("timing.md", "timing.json")
+
+
+def _caption(path: Path) -> list[str]:
+    """A caption file as Markdown: a paragraph per line, indented lines and lines starting
+    with ``-`` as list items."""
+    out: list[str] = []
+    for line in path.read_text().rstrip("\n").split("\n"):
+        item = line.startswith(("  ", "- "))
+        if item:
+            out.append("- " + line.strip().removeprefix("- "))
+        else:
+            if out and out[-1] != "":
+                out.append("")
+            out += [line, ""]
+    return out
+
+
+def markdown(out: Path = OUT, docs: Path = DOCS) -> str:
+    """The document's text from the figure files in ``out``."""
+    lines = [GENERATED, "", "# Paper figures", "",
+             "`python -m paper_figures [fig2|fig3|fig5|timing|all]` remakes the figures of "
+             "Hirato & Kawaguchi (2009) with the shipped scenes (`--quick`: short, coarse "
+             "versions for the tests) into `paper_figures/output/`. Each caption below is the "
+             "one the script wrote, with the numbers it measured and what differs from the "
+             "paper.", ""]
+    for title, fig, cap, prov in FIGURES:
+        lines += [f"## {title}", ""]
+        if not (out / prov).exists():
+            lines += ["Not made yet.", ""]
+            continue
+        p = load(out / prov)
+        quick = " (quick)" if p.get("quick") else ""
+        lines += [f"Made{quick} at {provenance_line(p)}; provenance: "
+                  f"[`{prov}`]({rel(out / prov, docs)}).", "",
+                  f"![{title}]({rel(out / fig, docs)})", ""]
+        lines += _caption(out / cap) + [""]
+    md, js = TIMING
+    lines += ["## Timing (paper Table 1)", ""]
+    if (out / js).exists():
+        lines += [f"Measured at {provenance_line(load(out / js))}.", ""]
+        lines += (out / md).read_text().rstrip("\n").split("\n") + [""]
+    else:
+        lines += ["Not measured yet.", ""]
+    return "\n".join(lines)
+
+
+def generate(out: Path = OUT, docs: Path = DOCS) -> str:
+    """The document from the committed figure files."""
+    return markdown(out, docs)

@@ -1,0 +1,87 @@
+"""``docs/validation.md``: the validation table from ``validation/output/summary.json``.
+
+Per case: its checks (value, reference, tolerance, pass or miss, the case's note), the
+commit it ran at, its figure, and the case module's explanation of each known miss
+(``MISSES`` in the case module: metric prefix -> text, with the script that backs it).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from validation.__main__ import CASES
+
+from .common import DOCS, GENERATED, ROOT, fmt, load, provenance_line, rel, short, table
+
+OUT = ROOT / "validation" / "output"
+STUDIES = (("body_models.md", "the body-model study: which telescopic-body model is the "
+            "default, and why"), ("defaults.md", "the fluid-defaults study: which fluid "
+                                   "keys are the defaults, and why"))
+
+
+def explanation(case: str, metric: str) -> str | None:
+    """The case module's explanation of a miss of ``metric`` (longest matching prefix)."""
+    misses = getattr(CASES[case], "MISSES", {})
+    keys = [k for k in misses if metric.startswith(k)]
+    return misses[max(keys, key=len)] if keys else None
+
+
+def markdown(out: Path = OUT, docs: Path = DOCS) -> str:
+    """The document's text from ``out/summary.json``, with links from ``docs``."""
+    summary = load(out / "summary.json")
+    cases = summary["cases"]
+    commits = sorted({c.get("commit") or summary.get("commit") for c in cases.values()})
+    mode = "quick" if summary.get("quick") else "full"
+    lines = [GENERATED, "", "# Validation", "",
+             "`python -m validation` runs every case against its analytic or published answer "
+             "(`--quick`: the coarse versions the tests run); each case writes its figure and "
+             "JSON to `validation/output/` and its run directories under "
+             "`validation/output/runs/`. This page is written from "
+             f"[`summary.json`]({rel(out / 'summary.json', docs)}) ({mode} mode).", ""]
+    if len(commits) == 1:
+        lines += [f"Every case ran at {provenance_line(summary)}.", ""]
+    else:
+        lines += [f"**The cases ran at {len(commits)} different commits** (the summary "
+                  "merges them); each case's commit is in its heading. Rerun "
+                  "`python -m validation` to bring them to one.", ""]
+    checks = summary["checks"]
+    passed = sum(c["passed"] for c in checks)
+    lines += [f"{passed} of {len(checks)} checks pass, {len(checks) - passed} miss.", ""]
+    rows = []
+    for name, c in cases.items():
+        mine = [x for x in checks if x["case"] == name]
+        rows.append([f"[{name}](#{name})", f"`{short(c.get('commit'))}`",
+                     c.get("created_utc", "?"), sum(x["passed"] for x in mine),
+                     sum(not x["passed"] for x in mine), fmt(c.get("wall_s"), 3),
+                     fmt(c.get("particles"))])
+    lines += table(["case", "commit", "date", "pass", "miss", "wall time (s)",
+                    "particles (all runs)"], rows) + [""]
+    for name, c in cases.items():
+        module = CASES[name]
+        doc = (module.__doc__ or "").strip().split("\n\n")[0].replace("\n", " ")
+        lines += [f"## {name}", "", doc, "",
+                  f"Commit `{short(c.get('commit'))}`, {c.get('created_utc', '?')}. "
+                  f"Figure: [{name}.png]({rel(out / f'{name}.png', docs)}); the case's "
+                  f"text: `validation/{name}.py`.", ""]
+        mine = [x for x in checks if x["case"] == name]
+        lines += table(["check", "value", "reference", "tolerance", "result", "note"],
+                       [[x["metric"], fmt(x["value"]), fmt(x["reference"]),
+                         fmt(x["tolerance"]), "pass" if x["passed"] else "**miss**",
+                         x.get("note", "")] for x in mine]) + [""]
+        why = {}
+        for x in mine:
+            text = None if x["passed"] else explanation(name, x["metric"])
+            if text:
+                why.setdefault(text, []).append(x["metric"])
+        if why:
+            lines += ["Why the misses miss (from the case module):", ""]
+            for text, metrics in why.items():
+                lines += [f"- {', '.join(metrics)}: {text}"]
+            lines += [""]
+    lines += ["## Studies", ""] + [f"- [{f}]({f}): {what}." for f, what in STUDIES] + [""]
+    return "\n".join(lines)
+
+
+def generate(out: Path = OUT, docs: Path = DOCS) -> str:
+    """The document from the summary in ``out``."""
+    return markdown(out, docs)

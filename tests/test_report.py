@@ -1,0 +1,68 @@
+"""The generated documents: the committed ones are what the committed results give, their
+links resolve, and a summary merged from several commits says so."""
+
+import json
+import re
+
+from report import __main__ as report
+from report import validation_doc
+from report.common import DOCS, ROOT
+
+
+def test_committed_docs_are_generated_from_committed_results():
+    assert report.stale() == [], "run `python -m report docs` and commit the result"
+
+
+def test_generated_links_resolve():
+    for name in report.DOCUMENTS:
+        text = (DOCS / name).read_text()
+        for target in re.findall(r"\]\(([^)#]+)\)", text):
+            if "://" not in target:
+                assert (DOCS / target).exists(), (name, target)
+
+
+def _summary(commits):
+    cases = {n: {"commit": c, "created_utc": "2026-01-01T00:00:00Z", "wall_s": 1.0}
+             for n, c in zip(("hydrostatic", "damped_spring"), commits, strict=True)}
+    checks = [{"case": n, "metric": f"{n} metric", "value": 1.0, "reference": 1.0,
+               "tolerance": 0.1, "passed": n == "hydrostatic", "note": ""} for n in cases]
+    return {"commit": commits[0], "created_utc": "2026-01-01T00:00:00Z", "quick": True,
+            "machine": {"cpu_model": "cpu", "cpu_count": 2}, "cases": cases, "checks": checks}
+
+
+def test_validation_page_shows_mixed_commits(tmp_path):
+    (tmp_path / "summary.json").write_text(json.dumps(_summary(["a" * 40, "b" * 40])))
+    text = validation_doc.markdown(tmp_path, tmp_path)
+    assert "ran at 2 different commits" in text
+    assert "`aaaaaaa`" in text and "`bbbbbbb`" in text
+    assert "1 of 2 checks pass, 1 miss." in text
+    (tmp_path / "summary.json").write_text(json.dumps(_summary(["a" * 40, "a" * 40])))
+    text = validation_doc.markdown(tmp_path, tmp_path)
+    assert "Every case ran at commit `aaaaaaa`" in text
+
+
+def test_regenerate_commands_cover_every_package():
+    mods = [c[1] for c in report.commands(True, ROOT / "x")]
+    assert {"validation", "paper_figures", "benchmarks"} <= set(mods)
+    assert all("--quick" in c and "--out" in c for c in report.commands(True, ROOT / "x"))
+
+
+def test_readme_is_a_manual_without_typed_results():
+    text = (ROOT / "README.md").read_text()
+    assert len(text.splitlines()) <= 220
+    assert not re.findall(r"\b[0-9a-f]{7,40}\b", text), "commit hashes in the README"
+    assert "../shared" not in text and "issue" not in text.lower()
+    for target in re.findall(r"\]\(([^)#]+)\)", text):
+        if "://" not in target:
+            assert (ROOT / target).exists(), target
+
+
+def test_method_profile_table_matches_the_profiles():
+    from telesph import profiles
+
+    rows = re.findall(r"^\| `([a-z_.]+)` \| `([^`]+)` \| `([^`]+)` \|",
+                      (DOCS / "method.md").read_text(), flags=re.M)
+    assert {k for k, _, _ in rows} == set(profiles.PROFILES["paper"])
+    for key, ours, paper in rows:
+        assert json.loads(ours) == profiles.default_of(key), key
+        assert json.loads(paper) == profiles.PROFILES["paper"][key], key
