@@ -107,8 +107,12 @@ FRAMES = {"a": (0.008, ("acceleration", "mass", "phase")), "b": (0.02, ("phase",
 # a quarter of an hour a run: a 6 l cube in (a); in (b) an 8 l high box (a draft of 4 l;
 # 2D resolved it by 6 l, but a 12 l box is 4 times the particles), 1.5 times as wide
 # (upright needs > 1.22), in a tank 6 l wider on each side and 1.5 heights deep.
+# 3D (a) ran 20 s first: the force over the last 12 s was 0.884 (volume summation, the
+# hybrid) and 1.056 (mass, body_fluid) of rho0 g V, both still rising (by 0.009 and 0.004
+# per 2 s at the end, as the mean density error still fell): the 3D tank settles slower
+# than the 2D one, so it runs 40 s.
 T_END = {("a", 2): (5.0, 20.0), ("b", 2): (10.0, 45.0), ("c", 2): (6.0, 8.0),
-         ("a", 3): (4.0, 20.0), ("b", 3): (5.0, 24.0)}
+         ("a", 3): (4.0, 40.0), ("b", 3): (5.0, 24.0)}
 SIZE = {("a", 2): (4.0, 10.0), ("b", 2): (4.0, 12.0), ("c", 2): (4.0, 6.0),
         ("a", 3): (3.0, 6.0), ("b", 3): (4.0, 8.0)}
 WINDOW = {("a", 2): (2.0, 12.0), ("b", 2): (3.0, 22.0), ("c", 2): (5.0, 5.0),
