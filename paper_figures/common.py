@@ -91,3 +91,19 @@ def save_small_png(fig, path: Path, dpi: int = 100) -> None:
 def write_provenance(path: Path, extra: dict) -> None:
     """A JSON file with the commit, machine, versions, UTC time and the figure's own numbers."""
     write_json(Path(path), {**provenance.record(), **extra})
+
+
+def story_check(value: float, tolerance: float) -> dict:
+    """One check of a figure's story: passes when ``value <= tolerance`` (a check that a
+    number is large is written on its negative)."""
+    return {"value": float(value), "tolerance": float(tolerance),
+            "passed": bool(value <= tolerance)}
+
+
+def story_lines(checks: dict) -> list[str]:
+    """A figure's story checks as caption lines."""
+    missed = sum(not c["passed"] for c in checks.values())
+    head = (f"Story checks ({len(checks) - missed} of {len(checks)} pass"
+            + (f", {missed} MISS" if missed else "") + "; value <= tolerance passes):")
+    return [head] + [f"  {name}: {c['value']:.3g} <= {c['tolerance']:g}: "
+                     f"{'pass' if c['passed'] else 'MISS'}" for name, c in checks.items()]

@@ -55,6 +55,8 @@ from .common import (
     run_info,
     run_scene,
     save_small_png,
+    story_check,
+    story_lines,
     write_csv,
     write_provenance,
 )
@@ -215,6 +217,25 @@ def summary(r: dict) -> dict:
             "dt_range_s": r["dt"], "steps": r["steps"], "run_wall_s": r["run_wall_s"]}
 
 
+def story(models: dict[str, dict]) -> dict:
+    """The Fig. 2 story as checks (value <= tolerance passes) on the two runs' summaries
+    (:func:`summary`): the membrane stretches into a bag under the fluid in both runs, the
+    method holds the fluid (at most 0.1 % leaked, the penetration case's target) and the
+    conventional model leaks (more than 1 %, and more than 10 times the method)."""
+    m, c = models["method"], models["conventional"]
+    return {
+        "the method holds: largest leaked fraction": story_check(m["max_leaked_frac"], 0.001),
+        "the conventional model leaks: -largest leaked fraction": story_check(
+            -c["max_leaked_frac"], -0.01),
+        "10x fewer leaks: 10 x method's - conventional's largest leaked count": story_check(
+            10 * m["max_leaked"] - c["max_leaked"], 0.0),
+        "the method's membrane stretches: -peak mean stretch": story_check(
+            -m["peak_stretch"], -1.2),
+        "the conventional membrane stretches: -peak mean stretch": story_check(
+            -c["peak_stretch"], -1.2),
+    }
+
+
 def scene_params(setup: Setup) -> dict:
     """The shipped scene's membrane and fluid parameters (for the caption)."""
     sc = scenefile.load(setup.scene, list(setup.sets))
@@ -225,7 +246,9 @@ def scene_params(setup: Setup) -> dict:
 
 
 def caption(setup: Setup, params: dict, res: dict[str, dict]) -> str:
+    """The caption: the set-up, the measured numbers, the story checks, the deviations."""
     sm, sc = summary(res["method"]), summary(res["conventional"])
+    checks = story({"method": sm, "conventional": sc})
     n = sm["n_fluid"]
     text = (
         f"{setup.title.replace('$^{dens}$', '^dens').replace('L$', 'L')}. Scene {setup.scene} "
@@ -245,6 +268,7 @@ def caption(setup: Setup, params: dict, res: dict[str, dict]) -> str:
         f"{sm['peak_local_stretch']:.2f}x and {sc['peak_local_stretch']:.2f}x). Time step "
         f"{1e3 * min(sm['dt_range_s'][0], sc['dt_range_s'][0]):.2f}-"
         f"{1e3 * max(sm['dt_range_s'][1], sc['dt_range_s'][1]):.2f} ms (CFL estimates). "
+        + " ".join(story_lines(checks)).replace(":  ", ": ").replace("  ", " ") + ". "
         "Differs from the paper: " + " ".join(
             f"({i}) {s}" for i, s in enumerate(setup.deviations + DEVIATIONS_COMMON, 1)))
     return text
@@ -431,6 +455,7 @@ def make_one(out: Path, setup: Setup, threads: int = 1) -> list[Path]:
         "models": {m: {"overrides": list(setup.sets) + list(MODELS[m]),
                        "run_dir": relative_to_repo(dirs[m], out), **walls[m],
                        **summary(res[m])} for m in MODELS},
+        "story": story({m: summary(res[m]) for m in MODELS}),
         "scene_params": params, "snapshot_times_s": list(setup.times), "leak_margin_m": MARGIN,
         "leak_bin_m": L_FLUID, "caption": text,
         "deviations_from_paper": setup.deviations + DEVIATIONS_COMMON})

@@ -54,6 +54,8 @@ from .common import (
     run_info,
     run_scene,
     save_small_png,
+    story_check,
+    story_lines,
     write_csv,
     write_provenance,
 )
@@ -232,6 +234,42 @@ def phase_numbers(s: dict[str, np.ndarray], times: tuple[float, ...]) -> dict:
     return out
 
 
+# The story's tolerances. A float has settled when its centre moves less than SETTLED_M
+# over 4 s; the squeezed box must sink SINK_DEPTH below its float (full: half the box's
+# side; quick, at twice the spacings, the box sinks less in the same 6 s: 3 m, as the
+# quick figure's test asked before this check moved here).
+SETTLED_M = 0.5
+SINK_DEPTH = {False: 5.0, True: 3.0}
+
+
+def story(numbers: dict, quick: bool = False) -> dict:
+    """The Fig. 3 story as checks (values <= tolerance pass) from :func:`phase_numbers`:
+    floats settled before the squeeze, sinks while squeezed, recovers once released, rides
+    higher inflated than either float, floats settled again."""
+    pre, final = numbers["float before squeeze"], numbers["final float"]
+    infl, low = numbers["inflated, end of hold"], numbers["lowest after release"]
+    speeds = numbers["speeds_m_per_s"]
+    depth = SINK_DEPTH[quick]
+
+    def spread(w):
+        return w["com_height_range_m"][1] - w["com_height_range_m"][0]
+
+    return {"floats settled before the squeeze: centre's range over 4 s (m)": story_check(
+                spread(pre), SETTLED_M),
+            "sinks while squeezed: centre's speed (m/s)": story_check(speeds["sinking, squeezed"],
+                                                                 0.0),
+            "sinks: lowest centre after release - float centre (m)": story_check(
+                low["com_height_m"] - pre["com_height_m"], -depth),
+            "recovers once released: -centre's speed (m/s)": story_check(
+                -speeds["rising, released"], 0.0),
+            "rides higher inflated: higher float centre - inflated centre (m)": story_check(
+                max(pre["com_height_m"], final["com_height_m"]) - infl["com_height_m"], 0.0),
+            "floats settled again: centre's range over 4 s (m)": story_check(spread(final),
+                                                                        SETTLED_M),
+            "floats again: depth of the centre below the surface (m)": story_check(
+                -final["com_minus_surface_m"], depth)}
+
+
 # -- drawing ----------------------------------------------------------------
 
 
@@ -326,7 +364,7 @@ def draw(path: Path, s: dict[str, np.ndarray], fr: list[Frame], sc, idx: list[in
 # -- the figure -------------------------------------------------------------
 
 def caption(quick: bool, sc, numbers: dict, wall_s: float, dt: np.ndarray,
-            particles: dict) -> str:
+            particles: dict, checks: dict | None = None) -> str:
     """The figure's caption: what is plotted, the measured numbers, and the deviations."""
     body = sc.body[0]
     n_fluid = particles.get("fluid", 0)
@@ -364,6 +402,8 @@ def caption(quick: bool, sc, numbers: dict, wall_s: float, dt: np.ndarray,
     lines.append(f"Vertical speed of the centre (linear fits): {v['sinking, squeezed']:+.2f} m/s "
                  f"squeezed, {v['rising, released']:+.2f} m/s released, "
                  f"{v['rising, inflated']:+.2f} m/s inflated (until within 0.5 m of its highest).")
+    if checks is not None:
+        lines += story_lines(checks)
     lines.append(f"Time step {dt.min():.2g}-{dt.max():.2g} s (CFL); wall time {wall_s:.0f} s "
                  f"on 1 thread.")
     lines.append(DEVIATIONS)
@@ -388,7 +428,8 @@ def make(out: Path, quick: bool) -> list[Path]:
     numbers = phase_numbers(s, times)
     dt = diagnostics(run_dir)["dt"][1:]
     info = run_info(run_dir)
-    text = caption(quick, sc, numbers, result.wall_s, dt, info.get("particles", {}))
+    checks = story(numbers, quick)
+    text = caption(quick, sc, numbers, result.wall_s, dt, info.get("particles", {}), checks)
 
     csv_path = d / "fig3_series.csv"
     write_csv(csv_path, s, header=f"Fig. 3 series, one row per frame of {run_dir.name}/ "
@@ -409,6 +450,6 @@ def make(out: Path, quick: bool) -> list[Path]:
                                                    "forces": list(sc.actuation[0].forces)},
         "moments": {f"{n} {MOMENTS[n - 1]}".replace("\n", " "): float(s["t"][i])
                     for n, i in enumerate(idx, 1)},
-        "phases": numbers, "caption": text,
+        "phases": numbers, "story": checks, "caption": text,
     })
     return [png, csv_path, cap, prov, run_dir]

@@ -59,9 +59,12 @@ from .common import (
     circles,
     diagnostics,
     frames,
+    read_csv,
     run_info,
     run_scene,
     save_small_png,
+    story_check,
+    story_lines,
     write_csv,
     write_provenance,
 )
@@ -253,6 +256,50 @@ def pulse_numbers(s: dict[str, np.ndarray], control: dict[str, np.ndarray],
                                                    float(s["fluid_velocity"][t >= pl[0][0]].max())],
         "fluid_velocity_range_3s_before": [float(s["fluid_velocity"][quiet].min()),
                                            float(s["fluid_velocity"][quiet].max())],
+    }
+
+
+def pulse_windows(force: np.ndarray) -> list[tuple[int, int]]:
+    """(first, last) row of every run of rows with the muscle's force on."""
+    on = (np.asarray(force) > 0).astype(int)
+    edges = np.diff(np.concatenate([[0], on, [0]]))
+    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1, strict=True))
+
+
+def story(d: dict[str, np.ndarray]) -> dict:
+    """The Fig. 5 story as checks (value <= tolerance passes) on the series columns (those of
+    ``fig5_series.csv``): the bell strokes up in every pulse and keeps height over every
+    cycle, ends above the control (force 0), which does not rise, and a jet leaves the
+    opening during the pulses, none in the control."""
+    t, v, h, f = d["t"], d["velocity_pulsed"], d["height_pulsed"], d["force"]
+    hc, jet, jc = d["height_control"], d["jet_velocity"], d["jet_velocity_control"]
+    on = f > 0
+    wins = pulse_windows(f)
+    first = int(np.flatnonzero(on)[0])
+    after = t >= t[first]
+    starts = [a for a, _ in wins] + [len(t) - 1]
+    return {
+        "at least two pulses: -pulses": story_check(-len(wins), -2),
+        "same as the control until the first pulse: |height difference| (m)": story_check(
+            abs(h[first] - hc[first]), 0.05),
+        "moves up during pulses: -mean bell velocity (m/s)": story_check(-v[on].mean(), -0.3),
+        "faster than between pulses: between - during (m/s)": story_check(
+            v[~on & after].mean() - v[on].mean(), -0.3),
+        "strokes up in every pulse: -smallest stroke (m)": story_check(
+            -min(h[a:b + 2].max() - h[a] for a, b in wins), -0.4),
+        "keeps height over every cycle: -smallest height kept (m)": story_check(
+            -np.diff(h[starts]).min(), 0.0),
+        "rises from the first pulse: -gain (m)": story_check(-(h[-1] - h[first]), -0.5),
+        "ends above the control: -(pulsed - control) at the end (m)": story_check(
+            -(h[-1] - hc[-1]), -0.5),
+        "the control does not rise: its rise from the first pulse (m)": story_check(
+            hc[-1] - hc[first], 0.1),
+        "jet during pulses: mean fluid velocity under the opening (m/s)": story_check(
+            jet[on].mean(), -0.3),
+        "a jet in every pulse: largest of the pulses' lowest (m/s)": story_check(
+            max(jet[a:b + 1].min() for a, b in wins), -0.6),
+        "no jet in the control: -its mean under the opening (m/s)": story_check(
+            -jc[on].mean(), 0.2),
     }
 
 
@@ -461,7 +508,7 @@ def _sci(x: float) -> str:
 
 
 def caption(quick: bool, sc, scene: str, numbers: dict, wall: dict, particles: dict,
-            dt: np.ndarray) -> str:
+            dt: np.ndarray, checks: dict | None = None) -> str:
     """The figure's caption: what is plotted, the measured numbers, and the deviations."""
     body = sc.body[0]
     n_fluid = particles.get("fluid", 0)
@@ -516,6 +563,8 @@ def caption(quick: bool, sc, scene: str, numbers: dict, wall: dict, particles: d
                  f"all the fluid spans {lo:+.2f} to {hi:+.2f} m/s from the first pulse on "
                  f"({qlo:+.2f} to {qhi:+.2f} m/s in the 3 s before it); that is the tank-wide "
                  "red or blue in some snapshots.")
+    if checks is not None:
+        lines += story_lines(checks)
     lines.append(f"Time step {dt.min():.2g}-{dt.max():.2g} s; wall time "
                  f"{wall['pulsed']:.0f} s (pulsed) and {wall['control']:.0f} s (control) on 1 "
                  "thread.")
@@ -559,8 +608,6 @@ def render(d: Path, scene: str, sets: list[str], tag: str, quick: bool,
     snaps = snapshot_indices(s, pl, act.period)
     dt = diagnostics(runs["pulsed"][0])["dt"][1:]
     info = runs["pulsed"][1]
-    text = caption(quick, sc, scene, numbers, wall, info.get("particles", {}), dt)
-
     stem = f"fig5{suffix}"
     cols = {"t": s["t"], "force": s["force"], "height_pulsed": s["height"],
             "velocity_pulsed": s["velocity"], "jet_velocity": s["jet_velocity"],
@@ -574,6 +621,8 @@ def render(d: Path, scene: str, sets: list[str], tag: str, quick: bool,
         f"Fig. 5 series, one row per frame of pulsed{suffix}/ and control{suffix}/ (scene "
         f"{scene}{', quick' if quick else ''}); units: s, N, m, m/s, m/s, m, m, m, m/s, m, m/s, "
         "m/s, m, m/s"))
+    checks = story(read_csv(csv_path))  # on the CSV as written, so that it can be rechecked
+    text = caption(quick, sc, scene, numbers, wall, info.get("particles", {}), dt, checks)
     png = d / f"{stem}.png"
     title = (f"Fig. 5: jellyfish, {sc.dim}D{' (quick)' if quick else ''}, {scene}: muscle force "
              "and taps, the bell's height (pulsed vs force 0), its velocity, the jet; "
@@ -595,7 +644,7 @@ def render(d: Path, scene: str, sets: list[str], tag: str, quick: bool,
         "taps": [{"position": list(tp.position), "velocity": list(tp.velocity),
                   "radius": tp.radius, "start_s": tp.start, "end_s": tp.end} for tp in sc.tap],
         "snapshots": {f"{n} {w}": float(s["t"][i]) for n, (i, w) in enumerate(snaps, 1)},
-        "numbers": numbers, "caption": text,
+        "numbers": numbers, "story": checks, "caption": text,
     })
     return [png, csv_path, cap, prov, runs["pulsed"][0], runs["control"][0]], numbers
 

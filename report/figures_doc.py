@@ -9,21 +9,51 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .common import DOCS, GENERATED, ROOT, load, provenance_line, rel
+from paper_figures import fig2, fig3, fig5
+from paper_figures.common import read_csv
+
+from .common import DOCS, GENERATED, ROOT, fmt, load, provenance_line, rel, table
 
 OUT = ROOT / "paper_figures" / "output"
-# (title, figure, caption, provenance), paths under paper_figures/output
+def _fig2(out: Path, p: dict) -> dict:
+    return fig2.story(p["models"])
+
+
+def _fig3(out: Path, p: dict) -> dict:
+    return fig3.story(p["phases"], p.get("quick", False))
+
+
+def _fig5(series: str):
+    return lambda out, p: fig5.story(read_csv(out / series))
+
+
+# (title, figure, caption, provenance, the story from the committed data), paths under
+# paper_figures/output
 FIGURES = (
     ("Fig. 2, 3D: fluid on a rubber membrane, with and without L^dens", "fig2.png",
-     "fig2_caption.txt", "fig2.json"),
-    ("Fig. 2, 2D companion", "fig2_2d.png", "fig2_2d_caption.txt", "fig2_2d.json"),
+     "fig2_caption.txt", "fig2.json", _fig2),
+    ("Fig. 2, 2D companion", "fig2_2d.png", "fig2_2d_caption.txt", "fig2_2d.json", _fig2),
     ("Fig. 3: the telescopic box squeezed and inflated", "fig3/fig3.png",
-     "fig3/fig3_caption.txt", "fig3/fig3_provenance.json"),
+     "fig3/fig3_caption.txt", "fig3/fig3_provenance.json", _fig3),
     ("Fig. 5, 2D: the jellyfish", "fig5/fig5.png", "fig5/fig5_caption.txt",
-     "fig5/fig5_provenance.json"),
+     "fig5/fig5_provenance.json", _fig5("fig5/fig5_series.csv")),
     ("Fig. 5, 3D: the jellyfish", "fig5/fig5_3d.png", "fig5/fig5_3d_caption.txt",
-     "fig5/fig5_3d_provenance.json"),
+     "fig5/fig5_3d_provenance.json", _fig5("fig5/fig5_3d_series.csv")),
 )
+
+
+def story_section(checks: dict, recorded: bool) -> list[str]:
+    """The story checks as a table, with where they come from."""
+    missed = [n for n, c in checks.items() if not c["passed"]]
+    where = ("as the figure's script recorded them" if recorded else "computed by this "
+             "page's generator from the committed data (the figure was made before its "
+             "script recorded them)")
+    lines = [f"Story checks ({len(checks) - len(missed)} of {len(checks)} pass"
+             + (f", **{len(missed)} miss**" if missed else "") + f"; {where}):", ""]
+    return lines + table(["check", "value", "tolerance (passes at or below)", "result"],
+                         [[n, fmt(c["value"]), fmt(c["tolerance"]),
+                           "pass" if c["passed"] else "**miss**"]
+                          for n, c in checks.items()]) + [""]
 TIMING = ("timing.md", "timing.json")
 
 
@@ -50,7 +80,7 @@ def markdown(out: Path = OUT, docs: Path = DOCS) -> str:
              "versions for the tests) into `paper_figures/output/`. Each caption below is the "
              "one the script wrote, with the numbers it measured and what differs from the "
              "paper.", ""]
-    for title, fig, cap, prov in FIGURES:
+    for title, fig, cap, prov, compute in FIGURES:
         lines += [f"## {title}", ""]
         if not (out / prov).exists():
             lines += ["Not made yet.", ""]
@@ -60,6 +90,9 @@ def markdown(out: Path = OUT, docs: Path = DOCS) -> str:
         lines += [f"Made{quick} at {provenance_line(p)}; provenance: "
                   f"[`{prov}`]({rel(out / prov, docs)}).", "",
                   f"![{title}]({rel(out / fig, docs)})", ""]
+        checks = p.get("story")
+        lines += story_section(checks if checks is not None else compute(out, p),
+                               checks is not None)
         lines += _caption(out / cap) + [""]
     md, js = TIMING
     lines += ["## Timing (paper Table 1)", ""]

@@ -4,6 +4,7 @@ import json
 
 import pytest
 
+from paper_figures import fig3
 from telesph import profiles, scenefile
 from validation import body_models as bm
 
@@ -35,12 +36,12 @@ def _numbers(pre=27.8, pre_range=(27.7, 27.9), low=21.0, infl=28.4, final=27.4,
 
 
 def test_story_checks_pass_the_story_and_name_each_miss():
-    assert all(c["passed"] for c in bm.story_checks(_numbers()).values())
-    misses = {k for k, c in bm.story_checks(_numbers(infl=27.0, pre_range=(26.0, 28.0)))
+    assert all(c["passed"] for c in fig3.story(_numbers()).values())
+    misses = {k for k, c in fig3.story(_numbers(infl=27.0, pre_range=(26.0, 28.0)))
               .items() if not c["passed"]}
     assert misses == {"rides higher inflated: higher float centre - inflated centre (m)",
                       "floats settled before the squeeze: centre's range over 4 s (m)"}
-    sunk = bm.story_checks(_numbers(low=25.0, sink=0.1, final=15.0, final_range=(15, 15)))
+    sunk = fig3.story(_numbers(low=25.0, sink=0.1, final=15.0, final_range=(15, 15)))
     assert not sunk["sinks while squeezed: centre's speed (m/s)"]["passed"]
     assert not sunk["sinks: lowest centre after release - float centre (m)"]["passed"]
     assert not sunk["floats again: depth of the centre below the surface (m)"]["passed"]

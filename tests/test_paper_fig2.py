@@ -103,3 +103,12 @@ def test_caption_names_deviations(made, prov):
     assert "30 N/m" in text and "k = 2e5 N/m" in text and "gravity" in text
     assert prov["caption"].strip() == text.strip()
     assert len(prov["deviations_from_paper"]) >= 4
+
+
+def test_story_recorded_and_told(made, prov):
+    """The story (paper_figures.fig2.story) as the script recorded it, every check passing."""
+    out, _ = made
+    assert prov["story"] == fig2.story(prov["models"])
+    missed = {k: c["value"] for k, c in prov["story"].items() if not c["passed"]}
+    assert not missed, missed
+    assert "Story checks (5 of 5 pass" in (out / f"{STEM}_caption.txt").read_text()

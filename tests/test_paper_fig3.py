@@ -136,3 +136,16 @@ def test_released_again_settles_back(d, ph):
     assert np.all(d["box_top"][fin] > fs[fin]) and np.all(h[fin] < fs[fin]), "floats"
     back = h[fin].mean() - h[fl].mean()
     assert abs(back) < 1.0, f"settled {back:+.2f} m from the first float"
+
+
+def test_story_recorded_and_told(quick):
+    """The story (paper_figures.fig3.story) as the script recorded it: in the provenance,
+    from its phase numbers, and in the caption; every check passes on the quick run."""
+    import json
+
+    folder, _ = quick
+    prov = json.loads((folder / "fig3_provenance.json").read_text())
+    assert prov["story"] == fig3.story(prov["phases"], quick=True)
+    missed = {k: round(c["value"], 3) for k, c in prov["story"].items() if not c["passed"]}
+    assert not missed, missed
+    assert "Story checks (7 of 7 pass" in (folder / "fig3_caption.txt").read_text()

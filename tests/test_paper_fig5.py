@@ -9,6 +9,7 @@ whatever schedule the quick version uses.
 
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
 
@@ -23,13 +24,6 @@ from paper_figures import fig5  # noqa: E402
 from paper_figures.common import read_csv  # noqa: E402
 
 pytestmark = pytest.mark.slow  # a paper figure's whole quick run: long for the quick loop
-
-
-def pulse_windows(d: dict[str, np.ndarray]) -> list[tuple[int, int]]:
-    """(first, last) row of every run of rows with the muscle's force on."""
-    on = (d["force"] > 0).astype(int)
-    edges = np.diff(np.concatenate([[0], on, [0]]))
-    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1, strict=True))
 
 
 @pytest.fixture(scope="module")
@@ -64,51 +58,19 @@ def test_series_columns(data):
     assert dt.max() <= 0.15, "frames must resolve a 1 s pulse"
 
 
-def test_at_least_two_pulses(data):
-    wins = pulse_windows(data)
-    assert len(wins) >= 2
+def test_story_recorded_and_told(made, data):
+    """The story (paper_figures.fig5.story) as the script recorded it in the provenance and
+    the caption, equal to the checks on the CSV, and every check passes."""
+    d, _ = made
+    prov = json.loads((d / "fig5_provenance.json").read_text())
+    assert prov["story"] == fig5.story(data)
+    missed = {k: round(c["value"], 3) for k, c in prov["story"].items() if not c["passed"]}
+    assert not missed, missed
+    assert "Story checks (12 of 12 pass" in (d / "fig5_caption.txt").read_text()
+
+
+def test_each_pulse_lasts_its_duration(data):
     t = data["t"]
-    for a, b in wins:
+    for a, b in fig5.pulse_windows(data["force"]):
         assert t[b] - t[a] >= 0.8, "a pulse must last about its duration in frames"
 
-
-def test_bell_moves_up_during_pulses(data):
-    """Mean upward velocity during pulses well above that between pulses, and each pulse strokes up.
-    """
-    t, v, h, f = data["t"], data["velocity_pulsed"], data["height_pulsed"], data["force"]
-    on = f > 0
-    after_first = t >= t[on][0]
-    during, between = v[on].mean(), v[~on & after_first].mean()
-    assert during > 0.3, f"mean bell velocity during pulses {during:+.2f} m/s"
-    assert during > between + 0.3, f"during {during:+.2f} vs between {between:+.2f} m/s"
-    for a, b in pulse_windows(data):
-        stroke = h[a:b + 2].max() - h[a]
-        assert stroke > 0.4, f"pulse at t = {t[a]:g} s: stroke {stroke:+.2f} m"
-        assert v[a:b + 1].max() > 0.8, f"pulse at t = {t[a]:g} s: no upward stroke"
-
-
-def test_pulsed_bell_ends_above_control(data):
-    t, h, hc, f = data["t"], data["height_pulsed"], data["height_control"], data["force"]
-    first = np.flatnonzero(f > 0)[0]
-    assert abs(h[first] - hc[first]) < 0.05, "the runs must be identical until the first pulse"
-    gain = h[-1] - h[first]
-    margin = h[-1] - hc[-1]
-    assert gain > 0.5, f"the pulsed bell rose only {gain:+.2f} m from the first pulse"
-    assert margin > 0.5, f"pulsed minus control at the end: {margin:+.2f} m"
-    assert hc[-1] <= hc[first] + 0.1, "the control (force 0) must not rise"
-    # the bell keeps height over every whole cycle (height at the next pulse's start)
-    starts = [a for a, _ in pulse_windows(data)] + [len(t) - 1]
-    kept = np.diff(h[starts])
-    assert np.all(kept > 0.0), f"height kept per cycle {np.round(kept, 2)} m"
-
-
-def test_jet_under_the_bell_during_pulses(data):
-    t, jet, jc, f = data["t"], data["jet_velocity"], data["jet_velocity_control"], data["force"]
-    on = f > 0
-    after_first = t >= t[on][0]
-    assert jet[on].mean() < -0.3, f"mean fluid velocity under the opening {jet[on].mean():+.2f}"
-    assert jet[on].mean() < jet[~on & after_first].mean() - 0.3
-    for a, b in pulse_windows(data):
-        assert jet[a:b + 1].min() < -0.6, f"pulse at t = {t[a]:g} s: no jet"
-    # no such jet in the control over the same frames
-    assert jc[on].mean() > -0.2, f"control: {jc[on].mean():+.2f} m/s under the opening"

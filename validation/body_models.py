@@ -33,7 +33,7 @@ its run directories alone:
   energy than the map's base case by physics, not by a run-away (the ratio to the map's
   base case is kept too).
 - ``fig3``: the shipped ``telescopic_box_2d`` (the paper's Fig. 3 story), full length. Story
-  (``story_checks``): floats settled before the squeeze, sinks while squeezed, recovers
+  (``paper_figures.fig3.story``): floats settled before the squeeze, sinks while squeezed, recovers
   once released, rides higher inflated than before the squeeze, floats settled again;
   tilt reported.
 
@@ -61,6 +61,7 @@ from pathlib import Path
 
 import numpy as np
 
+from paper_figures import fig3
 from telesph import profiles, scenefile
 from telesph.provenance import relative_to_repo
 from telesph.scene import SceneError
@@ -87,8 +88,7 @@ EXTREMES_FACTORS = (0.5, 1.0, 2.0, 4.0)
 # body model (they differ in density and pressure); benchmarks.extremes maps it for the
 # default
 EXTREMES_SKIP = (("body[0].d", 5e4),)
-SETTLED_M = 0.5  # a float has settled when its centre moves less than this over 4 s
-SINK_DEPTH = 5.0  # m, half the telescopic box's side: how far below its float it must sink
+SETTLED_M = fig3.SETTLED_M  # the Fig. 3 story's (paper_figures.fig3.story)
 
 # the validated fluid defaults, which the body scenes' files still pin otherwise
 FLUID = {"solver.kernel": "cubic_spline", "solver.support_ratio": 2.0,
@@ -348,8 +348,6 @@ def extremes_problem(runner: Runner, keys: dict, quick: bool, cache: dict) -> di
 
 def fig3_problem(runner: Runner, keys: dict, quick: bool) -> dict:
     """The shipped telescopic_box_2d (Fig. 3) with the model's keys, and its story."""
-    from paper_figures import fig3
-
     sets = set_items(expand(keys, 1)) + (list(fig3.QUICK_SETS) if quick else [])
     run_dir = runner.run("fig3", "telescopic_box_2d", keys,
                          lambda: scenefile.load(fig3.SCENE, sets + ["solver.threads=1"]), {})
@@ -363,32 +361,7 @@ def fig3_problem(runner: Runner, keys: dict, quick: bool) -> dict:
     return {"status": "completed", "t": s["t"].tolist(), "com_height": s["com_height"].tolist(),
             "free_surface": s["free_surface"].tolist(), "numbers": numbers,
             "tilt_max_deg": float(np.max(np.abs(s["tilt_deg"]))),
-            "wall_s": info["wall_s"], "checks": story_checks(numbers)}
-
-
-def story_checks(numbers: dict) -> dict:
-    """The Fig. 3 story as checks (values <= tolerance pass) from ``fig3.phase_numbers``."""
-    pre, final = numbers["float before squeeze"], numbers["final float"]
-    infl, low = numbers["inflated, end of hold"], numbers["lowest after release"]
-    speeds = numbers["speeds_m_per_s"]
-
-    def spread(w):
-        return w["com_height_range_m"][1] - w["com_height_range_m"][0]
-
-    return {"floats settled before the squeeze: centre's range over 4 s (m)": _check(
-                spread(pre), SETTLED_M),
-            "sinks while squeezed: centre's speed (m/s)": _check(speeds["sinking, squeezed"],
-                                                                 0.0),
-            "sinks: lowest centre after release - float centre (m)": _check(
-                low["com_height_m"] - pre["com_height_m"], -SINK_DEPTH),
-            "recovers once released: -centre's speed (m/s)": _check(
-                -speeds["rising, released"], 0.0),
-            "rides higher inflated: higher float centre - inflated centre (m)": _check(
-                max(pre["com_height_m"], final["com_height_m"]) - infl["com_height_m"], 0.0),
-            "floats settled again: centre's range over 4 s (m)": _check(spread(final),
-                                                                        SETTLED_M),
-            "floats again: depth of the centre below the surface (m)": _check(
-                -final["com_minus_surface_m"], SINK_DEPTH)}
+            "wall_s": info["wall_s"], "checks": fig3.story(numbers)}
 
 
 # -- the study ------------------------------------------------------------------
