@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from validation import MISSES_OF
 from validation.__main__ import CASES
 
 from .common import DOCS, GENERATED, ROOT, fmt, load, provenance_line, rel, short, table
@@ -20,10 +21,8 @@ STUDIES = (("body_models.md", "the body-model study: which telescopic-body model
 
 
 def explanation(case: str, metric: str) -> str | None:
-    """The case module's explanation of a miss of ``metric`` (longest matching prefix)."""
-    misses = getattr(CASES[case], "MISSES", {})
-    keys = [k for k in misses if metric.startswith(k)]
-    return misses[max(keys, key=len)] if keys else None
+    """The case module's explanation of a miss of ``metric`` (its ``MISSES``)."""
+    return MISSES_OF(case, metric)
 
 
 def markdown(out: Path = OUT, docs: Path = DOCS) -> str:

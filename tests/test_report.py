@@ -66,3 +66,12 @@ def test_method_profile_table_matches_the_profiles():
     for key, ours, paper in rows:
         assert json.loads(ours) == profiles.default_of(key), key
         assert json.loads(paper) == profiles.PROFILES["paper"][key], key
+
+
+def test_every_miss_of_the_committed_validation_has_its_reason():
+    from validation import MISSES_OF
+
+    summary = json.loads((ROOT / "validation" / "output" / "summary.json").read_text())
+    unexplained = [f"{c['case']}: {c['metric']}" for c in summary["checks"]
+                   if not c["passed"] and MISSES_OF(c["case"], c["metric"]) is None]
+    assert not unexplained, unexplained

@@ -15,8 +15,55 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 
-# metric -> why it is missed (measured, explained in the validation issue's note)
-KNOWN_MISSES: dict[str, str] = {}
+# The checks the quick mode misses, by metric, with the value measured when they were
+# listed (python -m validation --quick at the commit that added them); why each misses is
+# in its case module's MISSES, which docs/validation.md carries. A listed check that starts
+# passing, or whose error |value - reference| grows by more than WORSE, fails the test;
+# every other check must pass. The quick mode holds every check to the full mode's
+# tolerance: the coarse runs miss where resolution or settling time is short.
+KNOWN_MISSES: dict[str, float] = {
+    "2D particles+tait+consistent: L2 pressure error": 0.05915,
+    "3D particles+tait+consistent: L2 pressure error": 0.06141,
+    "(a) volume: fluid force / (rho0 g V)": 0.7963,
+    "(a) 3D volume: fluid force / (rho0 g V)": 0.7125,
+    "(c) volume, ldens off, body pressure off: sink threshold s": 0.0,
+}
+WORSE = 0.05  # relative growth of a known miss's error that counts as worse (round-off: 0)
+
+
+def guard(checks: list[dict]) -> list[str]:
+    """What is wrong with a quick run's checks against :data:`KNOWN_MISSES`: a check that
+    misses unlisted, a listed one that passes, gets worse, or has no reason in its case."""
+    from validation import MISSES_OF
+
+    bad = []
+    for c in checks:
+        known = KNOWN_MISSES.get(c["metric"])
+        if known is None:
+            if not c["passed"]:
+                bad.append(f"{c['case']}: {c['metric']} misses ({c['value']:.4g})")
+            continue
+        err, was = abs(c["value"] - c["reference"]), abs(known - c["reference"])
+        if c["passed"]:
+            bad.append(f"{c['metric']} passes now ({c['value']:.4g}): drop it from the list")
+        elif err > was * (1 + WORSE) + 1e-12:
+            bad.append(f"{c['metric']} got worse: {c['value']:.4g} (listed {known:.4g})")
+        if MISSES_OF(c["case"], c["metric"]) is None:
+            bad.append(f"{c['metric']}: no reason in validation/{c['case']}.py MISSES")
+    return bad
+
+
+def test_guard_flags_each_kind_of_change():
+    from validation import MISSES_OF
+
+    metric = "(a) volume: fluid force / (rho0 g V)"
+    assert MISSES_OF("archimedes", metric)
+    base = {"case": "archimedes", "metric": metric, "reference": 1.0, "tolerance": 0.05}
+    assert guard([{**base, "value": 0.7963, "passed": False}]) == []
+    assert "passes now" in guard([{**base, "value": 0.99, "passed": True}])[0]
+    assert "got worse" in guard([{**base, "value": 0.70, "passed": False}])[0]
+    other = {**base, "metric": "(b) volume: draft", "value": 0.5, "passed": False}
+    assert "misses" in guard([other])[0]
 
 
 @pytest.mark.slow
@@ -48,10 +95,8 @@ def test_validation_quick(tmp_path):
                                                        for c in mine], case
     for c in checks:
         assert set(c) >= {"case", "metric", "value", "reference", "tolerance", "passed"}
-    spring = [c for c in checks if c["case"] == "damped_spring"]
-    assert len(spring) >= 10
-    bad = [c["metric"] for c in spring if not c["passed"] and c["metric"] not in KNOWN_MISSES]
-    assert not bad, bad
+    assert len([c for c in checks if c["case"] == "damped_spring"]) >= 10
+    assert guard(checks) == []
     assert (r.returncode == 1) == any(not c["passed"] for c in checks)
     assert "passed" in r.stdout and "FAIL" in r.stdout
 
@@ -61,14 +106,6 @@ def test_validation_quick(tmp_path):
     vel = {(q["ldens"], q["s"]): q["velocity"] for q in squeeze}
     assert all(v > 0 for (ldens, _), v in vel.items() if ldens == "off")
     assert vel[("rest_volume_hybrid", 0.95)] > 0 > vel[("rest_volume_hybrid", 0.75)]
-    fixed = json.loads((tmp_path / "archimedes.json").read_text())["series"]["fixed"][0]
-    # buoyancy of a pinned box, coarse (a 4 l box): the artificial viscosity's drag of the
-    # still-settling tank lowers it there, 0.796 at the default alpha 0.5 against 0.954 with
-    # alpha 0 (measured at a555a1d); the case's own run (a 10 l box) gives 1.006 at alpha 0.5
-    assert 0.75 < fixed["ratio"] < 1.05
-    # penetration, coarse: with the shipped L^dens no fluid gets through
-    pen = [c for c in checks if c["case"] == "penetration"]
-    assert pen and all(c["passed"] for c in pen), pen
 
 
 def test_a_run_of_some_cases_keeps_the_others_latest_entries():
@@ -104,3 +141,4 @@ def test_dam_break_quick_writes_the_front_as_csv(tmp_path):
         assert T[0] == 0.0 and Z[0] == 1.0 and T[-1] >= 3.0
         # the front moves out, slower than the shallow-water (Ritter) bound Z = 1 + 2 T
         assert Z[-1] > 2.0 and all(z <= 1.0 + 2.0 * t + 0.1 for t, z in zip(T, Z, strict=True))
+    assert guard(json.loads((tmp_path / "summary.json").read_text())["checks"]) == []

@@ -4,3 +4,13 @@
 writes ``DIR/summary.json`` and one PNG and one JSON of plotted series per
 case, prints a table and exits non-zero when a check fails.
 """
+
+import importlib
+
+
+def MISSES_OF(case: str, metric: str) -> str | None:  # noqa: N802  (the modules' MISSES)
+    """Why ``metric`` of ``case`` misses: the case module's ``MISSES`` entry whose key is the
+    longest prefix of the metric; None when the case gives no reason."""
+    misses = getattr(importlib.import_module(f"validation.{case}"), "MISSES", {})
+    keys = [k for k in misses if metric.startswith(k)]
+    return misses[max(keys, key=len)] if keys else None

@@ -69,6 +69,29 @@ LB = 0.5
 DENSITIES = ("mass", "volume")
 
 
+
+# Why a check misses (metric prefix -> reason), carried into docs/validation.md.
+MISSES = {
+    "(a) volume": "the quick mode's 4 l box in a 5 s run: the tank is still settling, and "
+    "the artificial viscosity's drag of the settling fluid pulls the pinned box down (the "
+    "full case's 10 l box over 20 s meets the target).",
+    "(a) 3D volume": "the quick mode's 3 l cube in a 4 s run: as in 2D, the 3D tank is "
+    "still settling (a full 20 s run was still rising at its end, which is why the full "
+    "run is 40 s: see T_END).",
+    "(a) mass": "mass summation (the paper's) buoys too much: a body particle's mass "
+    "counts in the fluid's density sum next to it; rest-volume summation does not "
+    "(docs/method.md 7.2; the body-model study, docs/body_models.md, compares the two).",
+    "(b) mass": "mass summation floats the box too high, for the reason of (a) mass.",
+    "(c) volume, ldens off": "the conventional model (no L^dens) does not sink when "
+    "squeezed: without the rescaled threshold its compressed particles push the fluid "
+    "away as at rest, so its buoyancy barely falls; this is what the paper's method adds "
+    "(docs/body_models.md).",
+    "(c) mass, ldens off": "as (c) volume, ldens off: the conventional model never sinks.",
+    "(c) ": "this L^dens variant's threshold is off the analytic one; the body-model "
+    "study (docs/body_models.md) measures why the default differs.",
+}
+
+
 def tank(width: float, depth: float, body: Body, density: str, t_end: float,
          actuation: list | None = None, dim: int = 2) -> Scene:
     """A walled tank of fluid ``depth`` deep, ``width`` wide (both horizontal sides in 3D),

@@ -61,6 +61,14 @@ A = 0.4  # column width, m
 G = 9.81
 T_MAX = 3.0
 REFERENCE_WIDTH = 1.0  # PySPH dam_break_2d column width, m
+# Why a check misses (metric prefix -> reason), carried into docs/validation.md.
+MISSES = {
+    "front RMS error": "the front runs ahead of Martin & Moyce's, as PySPH's does beside "
+    "it; python -m validation._dam_break_sensitivity (validation/output/"
+    "dam_break_sensitivity.json) shows the front is set by the dissipation in both codes, "
+    "and the experiment's gate removal and floor friction are not modelled.",
+}
+
 NEIGHBOURS = 3  # fluid neighbours within the support radius for the clustered front
 DATA = Path(__file__).resolve().parent / "data" / "martin_moyce_1952.csv"
 

@@ -82,6 +82,18 @@ def surface_height(x: np.ndarray, spacing: float) -> float:
     return float(np.median(tops)) + 0.5 * spacing
 
 
+
+# Why a check misses (metric prefix -> reason), carried into docs/validation.md; the
+# numbers behind it are the case's own runs at its other spacings (the check's note).
+MISSES = {
+    "2D particles+tait+consistent: L2 pressure error": "the quick mode's spacing (0.1 m, "
+    "10 particles over the column) is the coarsest; the error falls with the spacing, and "
+    "the full case checks the finest of its three (the coarser ones in the check's note).",
+    "3D particles+tait+consistent: L2 pressure error": "as in 2D: the quick mode's spacing "
+    "is the coarsest, and the error falls with it (the full case checks the finer of two).",
+}
+
+
 def scene(quick: bool, dim: int = 2, walls: str = TARGET[0], eos: str = TARGET[1],
           form: str = TARGET[2], kernel: str = "cubic_spline", ratio: float | None = None,
           spacing: float | None = None, t_end: float | None = None, width: float | None = None,
