@@ -242,14 +242,15 @@ SETTLED_M = 0.5
 SINK_DEPTH = {False: 5.0, True: 3.0}
 
 
-def story(numbers: dict, quick: bool = False) -> dict:
+def story(numbers: dict, quick: bool = False, sink_depth: float | None = None) -> dict:
     """The Fig. 3 story as checks (values <= tolerance pass) from :func:`phase_numbers`:
     floats settled before the squeeze, sinks while squeezed, recovers once released, rides
-    higher inflated than either float, floats settled again."""
+    higher inflated than either float, floats settled again. ``sink_depth`` (m): how far
+    the box must sink (default :data:`SINK_DEPTH`, for the shipped 2D box)."""
     pre, final = numbers["float before squeeze"], numbers["final float"]
     infl, low = numbers["inflated, end of hold"], numbers["lowest after release"]
     speeds = numbers["speeds_m_per_s"]
-    depth = SINK_DEPTH[quick]
+    depth = SINK_DEPTH[quick] if sink_depth is None else sink_depth
 
     def spread(w):
         return w["com_height_range_m"][1] - w["com_height_range_m"][0]

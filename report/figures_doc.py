@@ -24,7 +24,10 @@ def _fig3(out: Path, p: dict) -> dict:
 
 
 def _fig5(series: str):
-    return lambda out, p: fig5.story(read_csv(out / series))
+    def compute(out: Path, p: dict) -> dict:
+        folder = "fig5_quick/" if p.get("quick") else "fig5/"
+        return fig5.story(read_csv(out / series.replace("fig5/", folder)))
+    return compute
 
 
 # (title, figure, caption, provenance, the story from the committed data), paths under
@@ -80,7 +83,11 @@ def markdown(out: Path = OUT, docs: Path = DOCS) -> str:
              "versions for the tests) into `paper_figures/output/`. Each caption below is the "
              "one the script wrote, with the numbers it measured and what differs from the "
              "paper.", ""]
+    quick = (out / "fig3_quick").is_dir() and not (out / "fig3").is_dir()
     for title, fig, cap, prov, compute in FIGURES:
+        if quick:  # a --quick run's folders (the 3D figures are not made there)
+            fig, cap, prov = (x.replace("fig3/", "fig3_quick/").replace("fig5/", "fig5_quick/")
+                              for x in (fig, cap, prov))
         lines += [f"## {title}", ""]
         if not (out / prov).exists():
             lines += ["Not made yet.", ""]

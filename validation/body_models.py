@@ -626,6 +626,17 @@ def plot(doc: dict, path: Path) -> None:
 DOCS = Path(__file__).resolve().parent.parent / "docs" / "body_models.md"
 
 
+def not_run(doc: dict) -> list[str]:
+    """A paragraph naming, per problem, the models that did not run it (empty if none)."""
+    missing = {p: [m for m, r in doc["models"].items() if p not in r["problems"]]
+               for p in PROBLEMS}
+    parts = [f"`{p}` by {', '.join(ms)}" for p, ms in missing.items() if ms]
+    if not parts:
+        return []
+    return ["Not run: " + "; ".join(parts) + ". A model's misses count only the problems it "
+            "ran (3D runs take over an hour a model on 2 cores).", ""]
+
+
 def docs_page(doc: dict, figure: str) -> str:
     """docs/body_models.md: the problems, the rule, the choice and the table."""
     prov = doc["provenance"]
@@ -656,8 +667,9 @@ def docs_page(doc: dict, figure: str) -> str:
         "`benchmarks/extremes.py` (no run non-finite, the adaptive dt completes what a "
         f"fixed dt below the CFL estimate completes, peak kinetic energy at most {KE_MAX:g} x "
         "that of the same case with the model's conventional counterpart); the Fig. 3 story "
-        "on the shipped `telescopic_box_2d`.",
+        "on the shipped `telescopic_box_2d`; Archimedes (a) and (b) in 3D (`archimedes_3d`).",
         "",
+        *not_run(doc),
         f"Rule: the model meeting every target; several: the smallest worst value / "
         f"tolerance. Chosen: {choice}. Each run directory's run.json holds the commit it "
         "ran at; a problem's commit above is the one its models were measured at.",
