@@ -12,9 +12,8 @@ moments.
 Full: ``telescopic_box_2d`` as shipped (88 s). Quick: the same scene at twice
 the spacings (a quarter of the particles, double time step) with a stretched
 schedule (see ``QUICK_SETS`` and the caption). The 3D companion
-(``telescopic_box_3d``) is not run here: at about 10 s of wall time per
-simulated second on 2 cores (its header) its 55 s would take 10-20 minutes
-on one thread, and its phases after t = 17.5 s have never been run.
+(``telescopic_box_3d``, 110 s, about half an hour on one thread) is not run
+here; its header holds the story measured on it with :func:`story`.
 
 Series (one row per frame, ``fig3_series.csv``):
 
@@ -85,8 +84,7 @@ MOMENTS = ("falls in", "floats", "squeezed", "sunk", "released,\nrecovered", "in
 DEVIATIONS = """\
 Parameters that differ from the paper, and why (from the scene file's header):
 - 2D, not the paper's 3D box (the 3D companion, telescopic_box_3d, is not run for this
-  figure: about 10 s of wall time per simulated second on 2 cores, and its phases after
-  t = 17.5 s have never been run).
+  figure: about half an hour on one thread; its header holds the story measured on it).
 - The body model and fluid keys are the defaults (docs/body_models.md, docs/defaults.md):
   L^dens "rest_volume_hybrid" without body-body pressure, rest-volume summation, cubic
   spline at h = 2 l, Tait, artificial viscosity 0.5. With the paper's poly6/spiky at 1.5 l

@@ -75,9 +75,14 @@ MISSES = {
     "(a) volume": "the quick mode's 4 l box in a 5 s run: the tank is still settling, and "
     "the artificial viscosity's drag of the settling fluid pulls the pinned box down (the "
     "full case's 10 l box over 20 s meets the target).",
-    "(a) 3D volume": "the quick mode's 3 l cube in a 4 s run: as in 2D, the 3D tank is "
-    "still settling (a full 20 s run was still rising at its end, which is why the full "
-    "run is 40 s: see T_END).",
+    "(a) 3D volume": "in the quick mode's 3 l cube over 4 s the 3D tank is still settling, "
+    "as in 2D (a 20 s full run was still rising at its end, which is why the full run is "
+    "40 s: see T_END); over the full run's last 12 s the force is flat and still low, and "
+    "the cube (6 l) is coarse: in 2D the deficit falls with the box's size (the quick 4 l "
+    "box against the full 10 l one). A 3D size study (10-12 l cubes, over an hour a run "
+    "on 2 cores) has not been run.",
+    "(a) 3D mass": "mass summation buoys too much, as in 2D (see (a) mass).",
+    "(b) 3D mass": "mass summation floats the box too high, as in 2D.",
     "(a) mass": "mass summation (the paper's) buoys too much: a body particle's mass "
     "counts in the fluid's density sum next to it; rest-volume summation does not "
     "(docs/method.md 7.2; the body-model study, docs/body_models.md, compares the two).",
