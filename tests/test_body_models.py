@@ -82,6 +82,21 @@ def test_assemble_takes_each_problem_from_its_newest_run_at_one_commit(tmp_path)
         bm.assemble([one, two], ["m", "n"])
 
 
+def test_assemble_adds_new_problems_to_a_results_document(tmp_path):
+    doc = {"provenance": {"created_utc": "2026-12-18T10:00:00Z"},
+           "commits": {"archimedes": "c1"},
+           "models": {"m": {"keys": {"k": 1}, "about": "m",
+                            "problems": {"archimedes": {"checks": {"x": 1}}}}}}
+    (tmp_path / "doc.json").write_text(json.dumps(doc))
+    new = tmp_path / "new"
+    new.mkdir()
+    res = {"keys": {"k": 1}, "about": "m", "problems": {"archimedes_3d": {"checks": {}}}}
+    bm.save_part(new / "m.json", res, {"commit": "c2", "created_utc": "2026-12-18T11:00:00Z"})
+    out, commits = bm.assemble([tmp_path / "doc.json", new], ["m"])
+    assert out["m"]["problems"]["archimedes"] == {"checks": {"x": 1}}
+    assert commits == {"archimedes": "c1", "archimedes_3d": "c2"}
+
+
 @pytest.mark.slow
 def test_quick_study_of_the_default_model(tmp_path):
     """Every problem of the study, coarse and short, on the shipped body model: it runs

@@ -425,6 +425,18 @@ def save_part(path: Path, result: dict, prov: dict) -> None:
     write_json(path, part)
 
 
+def _part_of_document(doc: dict, model: str) -> dict | None:
+    """Model ``model``'s problems in a results document, as a part file holds them: each
+    problem with the commit the document records for it and the document's date."""
+    if model not in doc["models"]:
+        return None
+    r = doc["models"][model]
+    return {"keys": r["keys"], "about": r["about"], "problems": {
+        name: {"provenance": {"commit": doc["commits"][name],
+                              "created_utc": doc["provenance"]["created_utc"]},
+               "result": res} for name, res in r["problems"].items()}}
+
+
 def assemble(folders: list[Path], models: list[str]) -> tuple[dict, dict]:
     """Every model's problems from its files in ``folders`` (the newest run of each
     problem), and the commit each problem ran at; refuses a problem whose models ran at
@@ -433,10 +445,15 @@ def assemble(folders: list[Path], models: list[str]) -> tuple[dict, dict]:
     for m in models:
         res = None
         for folder in folders:
-            path = Path(folder) / f"{m}.json"
-            if not path.exists():
-                continue
-            part = json.loads(path.read_text())
+            if Path(folder).is_file():  # a results document (body_models.json) as a source
+                part = _part_of_document(json.loads(Path(folder).read_text()), m)
+                if part is None:
+                    continue
+            else:
+                path = Path(folder) / f"{m}.json"
+                if not path.exists():
+                    continue
+                part = json.loads(path.read_text())
             if "result" in part:  # one run's file: every problem with that run's provenance
                 part = {**part["result"], "problems": {
                     k: {"provenance": part["provenance"], "result": r}
@@ -703,7 +720,9 @@ def main(argv: list[str] | None = None) -> int:
                         "results from the models' files in OUT/body_models_parts (written "
                         "by runs of --models in separate processes)")
     parser.add_argument("--parts", nargs="*", type=Path, default=[], help="more folders of "
-                        "models' files to assemble from (another --out's body_models_parts)")
+                        "models' files to assemble from (another --out's body_models_parts), "
+                        "or results documents (a committed body_models.json): the newest "
+                        "run of each problem is taken")
     parser.add_argument("--render", action="store_true", help="run nothing: write the table "
                         "and figure again from OUT/body_models.json")
     args = parser.parse_args(argv)

@@ -202,7 +202,7 @@ class Body:
     damper: str = key("upwind", doc="length change: upwind (the paper's predicted length) or "
                       "exact ((v_q - v_i) . r_hat)", choices=DAMPER_RATES)
     ldens: str = key("rest_volume_hybrid", doc="where the stretch-lowered threshold acts: "
-                     "rest_volume_hybrid (the validated body model, docs/body_models.md: "
+                     "rest_volume_hybrid (the body-model study's best, docs/body_models.md: "
                      "where compressed, L^dens > 1, the rest volume of a body particle / "
                      "L^dens in every density sum; where stretched the volume kept and the "
                      "threshold alone lowered by L^dens (toward bodies too, which matters "
