@@ -65,12 +65,13 @@ def write_docs(results: Path | None = None, folder: Path = DOCS) -> list[Path]:
 
 
 def stale(folder: Path = DOCS) -> list[str]:
-    """The documents in ``folder`` that differ from what the result files give, and
-    ``README.md`` if its generated block differs from the schema's."""
+    """The documents (paths from the repository root) in ``folder`` that differ from what
+    the result files give, and ``README.md`` if its generated block differs from the
+    schema's."""
     bad = [name for name, text in documents().items()
            if not (folder / name).exists() or (folder / name).read_text() != text]
     text = readme.README.read_text()
-    return bad + (["../README.md"] if readme.refresh(text) != text else [])
+    return [f"docs/{n}" for n in bad] + (["README.md"] if readme.refresh(text) != text else [])
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -83,8 +84,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.what == "check":
         bad = stale()
         for name in bad:
-            print(f"docs/{name} differs from what `python -m report docs` writes from the "
-                  "committed results")
+            print(f"{name} differs from what `python -m report docs` writes from the "
+                  "committed results and the schema")
         return 1 if bad else 0
     if args.what == "all":
         out = args.out
