@@ -248,7 +248,7 @@ def scene_params(setup: Setup) -> dict:
 def caption(setup: Setup, params: dict, res: dict[str, dict]) -> str:
     """The caption: the set-up, the measured numbers, the story checks, the deviations."""
     sm, sc = summary(res["method"]), summary(res["conventional"])
-    checks = story({"method": sm, "conventional": sc})
+    told = story_lines(story({"method": sm, "conventional": sc}))
     n = sm["n_fluid"]
     text = (
         f"{setup.title.replace('$^{dens}$', '^dens').replace('L$', 'L')}. Scene {setup.scene} "
@@ -268,7 +268,7 @@ def caption(setup: Setup, params: dict, res: dict[str, dict]) -> str:
         f"{sm['peak_local_stretch']:.2f}x and {sc['peak_local_stretch']:.2f}x). Time step "
         f"{1e3 * min(sm['dt_range_s'][0], sc['dt_range_s'][0]):.2f}-"
         f"{1e3 * max(sm['dt_range_s'][1], sc['dt_range_s'][1]):.2f} ms (CFL estimates). "
-        + " ".join(story_lines(checks)).replace(":  ", ": ").replace("  ", " ") + ". "
+        + told[0] + " " + "; ".join(line.strip() for line in told[1:]) + ". "
         "Differs from the paper: " + " ".join(
             f"({i}) {s}" for i, s in enumerate(setup.deviations + DEVIATIONS_COMMON, 1)))
     return text

@@ -15,23 +15,21 @@ from paper_figures.common import read_csv
 from .common import DOCS, GENERATED, ROOT, fmt, load, provenance_line, rel, table
 
 OUT = ROOT / "paper_figures" / "output"
-def _fig2(out: Path, p: dict) -> dict:
+def _fig2(beside: Path, p: dict) -> dict:
     return fig2.story(p["models"])
 
 
-def _fig3(out: Path, p: dict) -> dict:
+def _fig3(beside: Path, p: dict) -> dict:
     return fig3.story(p["phases"], p.get("quick", False))
 
 
 def _fig5(series: str):
-    def compute(out: Path, p: dict) -> dict:
-        folder = "fig5_quick/" if p.get("quick") else "fig5/"
-        return fig5.story(read_csv(out / series.replace("fig5/", folder)))
-    return compute
+    """The Fig. 5 story from ``series``, the CSV beside the provenance file."""
+    return lambda beside, p: fig5.story(read_csv(beside / series))
 
 
-# (title, figure, caption, provenance, the story from the committed data), paths under
-# paper_figures/output
+# (title, figure, caption, provenance, the story from the committed data: a function of the
+# provenance's folder and contents), paths under paper_figures/output
 FIGURES = (
     ("Fig. 2, 3D: fluid on a rubber membrane, with and without L^dens", "fig2.png",
      "fig2_caption.txt", "fig2.json", _fig2),
@@ -39,9 +37,9 @@ FIGURES = (
     ("Fig. 3: the telescopic box squeezed and inflated", "fig3/fig3.png",
      "fig3/fig3_caption.txt", "fig3/fig3_provenance.json", _fig3),
     ("Fig. 5, 2D: the jellyfish", "fig5/fig5.png", "fig5/fig5_caption.txt",
-     "fig5/fig5_provenance.json", _fig5("fig5/fig5_series.csv")),
+     "fig5/fig5_provenance.json", _fig5("fig5_series.csv")),
     ("Fig. 5, 3D: the jellyfish", "fig5/fig5_3d.png", "fig5/fig5_3d_caption.txt",
-     "fig5/fig5_3d_provenance.json", _fig5("fig5/fig5_3d_series.csv")),
+     "fig5/fig5_3d_provenance.json", _fig5("fig5_3d_series.csv")),
 )
 
 
@@ -98,7 +96,7 @@ def markdown(out: Path = OUT, docs: Path = DOCS) -> str:
                   f"[`{prov}`]({rel(out / prov, docs)}).", "",
                   f"![{title}]({rel(out / fig, docs)})", ""]
         checks = p.get("story")
-        lines += story_section(checks if checks is not None else compute(out, p),
+        lines += story_section(checks if checks is not None else compute((out / prov).parent, p),
                                checks is not None)
         lines += _caption(out / cap) + [""]
     md, js = TIMING

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from validation import MISSES_OF
+from validation import miss_reason
 from validation.__main__ import CASES
 
 from .common import DOCS, GENERATED, ROOT, fmt, load, provenance_line, rel, short, table
@@ -18,11 +18,6 @@ OUT = ROOT / "validation" / "output"
 STUDIES = (("body_models.md", "the body-model study: which telescopic-body model is the "
             "default, and why"), ("defaults.md", "the fluid-defaults study: which fluid "
                                    "keys are the defaults, and why"))
-
-
-def explanation(case: str, metric: str) -> str | None:
-    """The case module's explanation of a miss of ``metric`` (its ``MISSES``)."""
-    return MISSES_OF(case, metric)
 
 
 def markdown(out: Path = OUT, docs: Path = DOCS) -> str:
@@ -69,7 +64,7 @@ def markdown(out: Path = OUT, docs: Path = DOCS) -> str:
                          x.get("note", "")] for x in mine]) + [""]
         why = {}
         for x in mine:
-            text = None if x["passed"] else explanation(name, x["metric"])
+            text = None if x["passed"] else miss_reason(name, x["metric"])
             if text:
                 why.setdefault(text, []).append(x["metric"])
         if why:

@@ -69,9 +69,9 @@ def test_method_profile_table_matches_the_profiles():
 
 
 def test_every_miss_of_the_committed_validation_has_its_reason():
-    from validation import MISSES_OF
+    from validation import miss_reason
 
     summary = json.loads((ROOT / "validation" / "output" / "summary.json").read_text())
     unexplained = [f"{c['case']}: {c['metric']}" for c in summary["checks"]
-                   if not c["passed"] and MISSES_OF(c["case"], c["metric"]) is None]
+                   if not c["passed"] and miss_reason(c["case"], c["metric"]) is None]
     assert not unexplained, unexplained

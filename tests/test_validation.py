@@ -34,7 +34,7 @@ WORSE = 0.05  # relative growth of a known miss's error that counts as worse (ro
 def guard(checks: list[dict]) -> list[str]:
     """What is wrong with a quick run's checks against :data:`KNOWN_MISSES`: a check that
     misses unlisted, a listed one that passes, gets worse, or has no reason in its case."""
-    from validation import MISSES_OF
+    from validation import miss_reason
 
     bad = []
     for c in checks:
@@ -48,16 +48,16 @@ def guard(checks: list[dict]) -> list[str]:
             bad.append(f"{c['metric']} passes now ({c['value']:.4g}): drop it from the list")
         elif err > was * (1 + WORSE) + 1e-12:
             bad.append(f"{c['metric']} got worse: {c['value']:.4g} (listed {known:.4g})")
-        if MISSES_OF(c["case"], c["metric"]) is None:
+        if miss_reason(c["case"], c["metric"]) is None:
             bad.append(f"{c['metric']}: no reason in validation/{c['case']}.py MISSES")
     return bad
 
 
 def test_guard_flags_each_kind_of_change():
-    from validation import MISSES_OF
+    from validation import miss_reason
 
     metric = "(a) volume: fluid force / (rho0 g V)"
-    assert MISSES_OF("archimedes", metric)
+    assert miss_reason("archimedes", metric)
     base = {"case": "archimedes", "metric": metric, "reference": 1.0, "tolerance": 0.05}
     assert guard([{**base, "value": 0.7963, "passed": False}]) == []
     assert "passes now" in guard([{**base, "value": 0.99, "passed": True}])[0]

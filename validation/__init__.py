@@ -8,7 +8,7 @@ case, prints a table and exits non-zero when a check fails.
 import importlib
 
 
-def MISSES_OF(case: str, metric: str) -> str | None:  # noqa: N802  (the modules' MISSES)
+def miss_reason(case: str, metric: str) -> str | None:
     """Why ``metric`` of ``case`` misses: the case module's ``MISSES`` entry whose key is the
     longest prefix of the metric; None when the case gives no reason."""
     misses = getattr(importlib.import_module(f"validation.{case}"), "MISSES", {})

@@ -36,6 +36,10 @@ summation, with the shipped body model, L^dens ``rest_volume_hybrid``).
     rest_volume_hybrid and off), body-body pressure off and on (literal only with it on: without
     it, it is body_fluid bit for bit, and the scene check refuses it).
     Target |s_measured - s*| <= 0.03.
+(a) and (b) also run in 3D (both densities; ``--quick``: volume only): a pinned 6 l cube
+    in an 18 l x 18 l tank 15 l deep, over 40 s, and a free box 8 l high, 12 l x 12 l in
+    plan, in a tank 6 l wider on each side and 12 l deep, over 24 s; the springs' damper is
+    500 N s/m (:data:`DAMPER`), the sizes and times in :data:`SIZE` and :data:`T_END`.
 
 Each run (:func:`runs`; its scene :func:`scene`) goes through
 ``telesph.runner.Run`` into ``DIR/runs/archimedes/NAME`` and is measured from

@@ -62,6 +62,7 @@ from pathlib import Path
 import numpy as np
 
 from paper_figures import fig3
+from paper_figures.common import story_check
 from telesph import profiles, scenefile
 from telesph.provenance import relative_to_repo
 from telesph.scene import SceneError
@@ -373,9 +374,9 @@ def _check(value, tolerance) -> dict:
     """A check dict: passes when value <= tolerance (or equals a string tolerance)."""
     if isinstance(tolerance, str):
         return {"value": value, "tolerance": tolerance, "passed": value == tolerance}
-    v = None if value is None else float(value)
-    return {"value": v, "tolerance": float(tolerance),
-            "passed": v is not None and bool(v <= tolerance)}
+    if value is None:
+        return {"value": None, "tolerance": float(tolerance), "passed": False}
+    return story_check(value, tolerance)
 
 
 def run_model(model: str, out: Path, quick: bool, problems=PROBLEMS, cache=None,
