@@ -101,19 +101,44 @@ def test_cell_size_below_support_is_refused():
         BucketGrid(2, 0.1, reach=0)
 
 
+def grid_order_rows(grid, x3, h, rows_of, among):
+    """Brute force: for each particle in ``rows_of``, the particles of ``among`` within h, in
+    grid order (ascending cell, then the order within a cell): the order a scan gives."""
+    pos = np.empty(grid.n, dtype=np.int64)
+    pos[grid.order[: grid.n]] = np.arange(grid.n)
+    tree = cKDTree(x3)
+    out = {}
+    for i in np.flatnonzero(rows_of):
+        js = [j for j in tree.query_ball_point(x3[i], h) if j != i and among[j]]
+        out[int(i)] = sorted(js, key=lambda j: pos[j])
+    return out
+
+
 @pytest.mark.parametrize("dim", [2, 3])
 @pytest.mark.parametrize("reach", [1, 2])
-def test_near_marks_every_particle_within_h_of_a_flagged_one(dim, reach):
-    """The wall particles that gather (extrapolated wall pressure) come from near()."""
-    rng = np.random.default_rng(3)
+@pytest.mark.parametrize("sort", [True, False])
+def test_lists_are_in_grid_order_and_gathered_rows_hold_the_active_neighbours(dim, reach, sort):
+    """The scan (rows cut to the cells within h) lists each neighbour in grid order; rows of
+    ``gather`` particles (the wall particles that gather their pressure) are read off the
+    active rows by symmetry and hold exactly the active particles within h, in grid order."""
+    rng = np.random.default_rng(5)
     x = rng.random((1500, dim))
-    flag = x[:, 0] < 0.3  # a slab of "fluid"
+    x[:40] = x[40:80]  # coincident pairs
+    x[80:120, 0] = 1.4 + rng.random(40)  # clamped into the border cells of a fixed grid
     x3 = as3(x)
     grid = BucketGrid(dim, H, lo=np.zeros(3), hi=np.ones(3), reach=reach)
-    grid.assign(x3, len(x3))
-    near = grid.near(flag, np.zeros(len(x3), dtype=np.bool_))
-    dist = cKDTree(x[flag]).query(x)[0]
-    assert np.all(near[dist <= H])  # every particle within h of a flagged one
-    assert np.all(near[flag])
-    assert not np.all(near)  # and not simply everyone: far particles are left out
-    assert np.all(x[near, 0] < 0.3 + 2 * H + 1e-12)  # within the cells' reach
+    order = grid.assign(x3, len(x3))
+    if sort:
+        x3 = np.ascontiguousarray(x3[order])
+        grid.mark_sorted()
+    active = x3[:, 1] < 0.5  # "fluid": half the box
+    gather = ~active
+    start, index = grid.neighbours(x3, active, gather=gather)
+    rows = {i: index[start[i]:start[i + 1]].tolist() for i in range(len(x3))}
+    everyone = np.ones(len(x3), dtype=bool)
+    want = grid_order_rows(grid, x3, H, active, everyone)
+    assert all(rows[i] == want[i] for i in want)
+    want = grid_order_rows(grid, x3, H, gather, active)
+    assert all(rows[i] == want[i] for i in want)
+    assert sum(len(r) for i, r in rows.items() if gather[i]) > 100  # some rows were gathered
+    assert start[-1] == sum(len(r) for r in rows.values())

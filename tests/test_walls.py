@@ -82,7 +82,8 @@ def test_extrapolated_floor_holds_the_bottom_layer_up_and_mirroring_does_not(dim
         fluid.pressure_viscosity_acceleration(
             A["x"], A["v"], A["m"], A["rho"], A["p"], A["p_bb"], A["phase"], P.n,
             sim.ctx.lists.start, sim.ctx.lists.index, k.kc, k.pressure_form, 0.0, 0.0, True,
-            mode == "extrapolated", sim.ctx.body_pressure, A["a"])
+            mode == "extrapolated", sim.ctx.body_pressure, np.empty_like(A["p"]),
+            np.empty_like(A["p"]), A["a"])
         x = P.x[f]
         mid = np.all((x[:, :-1] > 0.15) & (x[:, :-1] < 0.25), axis=1)
         bottom = mid & (x[:, -1] < 0.05)  # the layer next to the floor (the next is at h)

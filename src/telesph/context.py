@@ -24,11 +24,14 @@ from .taps import Emitter
 
 @dataclass
 class Scratch:
-    """Per-step working values that outlive a stage: actuation, collision counts."""
+    """Per-step working values that outlive a stage: actuation, collision counts, and
+    the pressure force's per-particle terms."""
 
     group_force: np.ndarray  # (actuations,) N (or strain), each actuation at t
     group_strain: np.ndarray  # (actuations,) int8: 1 where the actuation is a strain
     corr: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # collision corrections
+    q: np.ndarray = field(default_factory=lambda: np.zeros(0))  # p / rho^2 (pressure force)
+    q_bb: np.ndarray = field(default_factory=lambda: np.zeros(0))  # p_bb / rho^2
     collision_loops: int = 0  # collision passes in the last step
     collision_contacts: int = 0  # contacts left after the last pass of the last step
 

@@ -147,7 +147,8 @@ def wall_pressure(x, rho, p, rho0, phase, n, nb_start, nb_index, kc, g, eos, sti
 
 @parallel_kernel
 def pressure_viscosity_acceleration(x, v, m, rho, p, p_bb, phase, n, nb_start, nb_index, kc,
-                                    form, mu, av, wall_viscosity, wall_own, body_pressure, a):
+                                    form, mu, av, wall_viscosity, wall_own, body_pressure, q,
+                                    q_bb, a):
     """Steps 7, 8 and the first half of 11: a_i = (f_press + f_vis) / rho_i, m/s^2.
 
     ``mu`` is the dynamic viscosity nu * rho0 (Pa s). ``av`` = alpha c h (m^2/s) is
@@ -158,8 +159,14 @@ def pressure_viscosity_acceleration(x, v, m, rho, p, p_bb, phase, n, nb_start, n
     (:func:`wall_pressure`); when ``wall_viscosity`` is set they act as no-slip
     particles at rest in the viscosity sum. A pair of body particles uses
     ``p_bb`` and feels pressure only when ``body_pressure[phase]`` is set for
-    both bodies (int8 per phase); every other pair uses ``p``.
+    both bodies (int8 per phase); every other pair uses ``p``. ``q``, ``q_bb``
+    (capacity,) are scratch: they receive p / rho^2 and p_bb / rho^2 (m^5 / (kg s^2)),
+    computed once per particle instead of once per pair (the same numbers).
     """
+    for i in prange(n):
+        rr = rho[i] * rho[i]
+        q[i] = p[i] / rr
+        q_bb[i] = p_bb[i] / rr
     eps2 = (1e-9 * kc[1]) ** 2
     av_eps = 0.01 * kc[1] * kc[1]
     for i in prange(n):
@@ -169,58 +176,67 @@ def pressure_viscosity_acceleration(x, v, m, rho, p, p_bb, phase, n, nb_start, n
         if phase[i] < 0:
             continue
         rhoi = rho[i]
+        xi0 = x[i, 0]
+        xi1 = x[i, 1]
+        xi2 = x[i, 2]
+        vi0 = v[i, 0]
+        vi1 = v[i, 1]
+        vi2 = v[i, 2]
+        body_i = phase[i] > 0
         ax = 0.0
         ay = 0.0
         az = 0.0
         for k in range(nb_start[i], nb_start[i + 1]):
             j = nb_index[k]
-            rx = x[i, 0] - x[j, 0]
-            ry = x[i, 1] - x[j, 1]
-            rz = x[i, 2] - x[j, 2]
+            rx = xi0 - x[j, 0]
+            ry = xi1 - x[j, 1]
+            rz = xi2 - x[j, 2]
             r2 = rx * rx + ry * ry + rz * rz
             if r2 < eps2:
                 continue  # coincident: no direction to push along
             r = math.sqrt(r2)
             wall = phase[j] < 0
             push = True
+            # qs = p_i / rho_i^2 + p_j / rho_j^2 (the consistent form), ps = p_i + p_j
             if wall:
-                pi = p[i]
-                pj = p[j] if wall_own else pi
                 rhoj = rho[j] if wall_own else rhoi
-            elif phase[i] > 0 and phase[j] > 0:
-                pi = p_bb[i]
-                pj = p_bb[j]
-                rhoj = rho[j]
-                push = body_pressure[phase[i]] != 0 and body_pressure[phase[j]] != 0
+                qs = q[i] + (q[j] if wall_own else q[i])
+                ps = p[i] + (p[j] if wall_own else p[i])
+                dvx = vi0
+                dvy = vi1
+                dvz = vi2
             else:
-                pi = p[i]
-                pj = p[j]
                 rhoj = rho[j]
+                if body_i and phase[j] > 0:
+                    qs = q_bb[i] + q_bb[j]
+                    ps = p_bb[i] + p_bb[j]
+                    push = body_pressure[phase[i]] != 0 and body_pressure[phase[j]] != 0
+                else:
+                    qs = q[i] + q[j]
+                    ps = p[i] + p[j]
+                dvx = vi0 - v[j, 0]
+                dvy = vi1 - v[j, 1]
+                dvz = vi2 - v[j, 2]
             # grad_i W(|x_i - x_j|) = W'(r) (x_i - x_j) / r = g (x_i - x_j)
             g, lap = grad_over_r_and_laplacian(r, kc)
             if push:
                 if form == FORCE_PAPER:
-                    c = -m[j] * (pi + pj) / (2.0 * rhoj * rhoi)
+                    c = -m[j] * ps / (2.0 * rhoj * rhoi)
                 else:
-                    c = -m[j] * (pi / (rhoi * rhoi) + pj / (rhoj * rhoj))
+                    c = -m[j] * qs
                 if av != 0.0:
-                    vjx, vjy, vjz = (0.0, 0.0, 0.0) if wall else (v[j, 0], v[j, 1], v[j, 2])
-                    vr = (v[i, 0] - vjx) * rx + (v[i, 1] - vjy) * ry + (v[i, 2] - vjz) * rz
+                    vr = dvx * rx + dvy * ry + dvz * rz
                     if vr < 0.0:
                         c += m[j] * av * vr / ((r2 + av_eps) * 0.5 * (rhoi + rhoj))
-                ax += c * g * rx
-                ay += c * g * ry
-                az += c * g * rz
+                cg = c * g
+                ax += cg * rx
+                ay += cg * ry
+                az += cg * rz
             if mu != 0.0 and (not wall or wall_viscosity):
                 cv = mu * m[j] / (rhoj * rhoi) * lap
-                if wall:
-                    ax -= cv * v[i, 0]
-                    ay -= cv * v[i, 1]
-                    az -= cv * v[i, 2]
-                else:
-                    ax += cv * (v[j, 0] - v[i, 0])
-                    ay += cv * (v[j, 1] - v[i, 1])
-                    az += cv * (v[j, 2] - v[i, 2])
+                ax -= cv * dvx
+                ay -= cv * dvy
+                az -= cv * dvz
         a[i, 0] = ax
         a[i, 1] = ay
         a[i, 2] = az

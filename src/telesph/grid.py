@@ -8,7 +8,10 @@ reach 2), as a CSR list (``start`` of length n + 1, ``index`` int32). The
 candidates are scanned once: each particle writes into its own row of a
 padded buffer (rows widened and the scan redone when one overflows, which
 happens in the first steps only), then the rows are compacted into the CSR
-list, in the same order as a count-then-fill search would give.
+list, in the same order as a count-then-fill search would give. Rows that
+need only the scanned particles within h (the wall particles that gather
+their pressure) are read off the scanned rows by symmetry, in grid order:
+the list a scan of their cells would give, less the pairs among themselves.
 
 Particles outside the grid box are clamped into its border cells. Clamping is
 1-Lipschitz per axis, so two particles within h of each other still land in
@@ -72,18 +75,23 @@ def counting_sort(cell, n, ncells, start, order):
 
 
 @parallel_kernel
-def _scan_neighbours(x, n, cell, dims, reach, start, order, active, h2, cap, counts, padded):
+def _scan_neighbours(x, n, cell, dims, reach, start, order, active, gather, h2, cap, counts,
+                     padded, gathered):
     """Write the neighbours of each active particle i into ``padded[i * cap:]`` (at most
-    ``cap``) and their true count into ``counts[i + 1]`` (0 for inactive particles).
+    ``cap``), their true count into ``counts[i + 1]`` (0 for inactive particles) and how
+    many of them have ``gather`` set into ``gathered[i]``.
 
     One pass over the candidates: a count above ``cap`` means the caller must
     retry with a larger ``cap``. Cells reach ``reach`` cells to each side (cell
     size >= h / reach). The cells along x of each (dy, dz) row are contiguous
-    in cell order, so each row is one range of ``order``.
+    in cell order, so each row is one range of ``order``. (Cutting each row to
+    the cells within h took a third of the candidates away and made the scan
+    slower: the candidates are cheap, the loop exits are not.)
     """
     nx, ny, nz = dims[0], dims[1], dims[2]
     for i in prange(n):
         k = 0
+        nw = 0
         base = i * cap
         if active[i]:
             c = cell[i]
@@ -107,7 +115,9 @@ def _scan_neighbours(x, n, cell, dims, reach, start, order, active, h2, cap, cou
                             if k < cap:
                                 padded[base + k] = j
                             k += 1
+                            nw += gather[j]
         counts[i + 1] = k
+        gathered[i] = nw
 
 
 @parallel_kernel
@@ -127,48 +137,45 @@ def max_displacement2(x, x_ref, n):
 
 
 @parallel_kernel
-def _compact(n, cap, nb_start, padded, nb_index):
-    """Copy each particle's neighbours from its padded row to its CSR range."""
+def _compact(n, cap, nb_start, padded, active, nb_index):
+    """Copy each active particle's neighbours from its padded row to its CSR range."""
     for i in prange(n):
+        if not active[i]:
+            continue
         s = nb_start[i]
         base = i * cap
         for k in range(nb_start[i + 1] - s):
             nb_index[s + k] = padded[base + k]
 
 
-@parallel_kernel
-def _cells_holding(ncells, start, order, flag, holds):
-    """holds[c] = 1 when cell c holds a particle with ``flag`` set, else 0."""
-    for c in prange(ncells):
-        holds[c] = 0
-        for s in range(start[c], start[c + 1]):
-            if flag[order[s]]:
-                holds[c] = 1
-                break
+@serial_kernel
+def _count_gathered(n, order, cap, counts, padded, gathered, gather):
+    """counts[j + 1] += the active rows that list j, for each j with ``gather`` set."""
+    for s in range(n):
+        i = order[s]
+        if gathered[i] == 0:
+            continue
+        base = i * cap
+        for k in range(counts[i + 1]):
+            j = padded[base + k]
+            if gather[j]:
+                counts[j + 1] += 1
 
 
-@parallel_kernel
-def _near_cells(n, cell, dims, reach, holds, out):
-    """out[i] = True when a cell within ``reach`` cells of particle i's holds[] is set."""
-    nx, ny, nz = dims[0], dims[1], dims[2]
-    for i in prange(n):
-        c = cell[i]
-        ix = c % nx
-        iy = (c // nx) % ny
-        iz = c // (nx * ny)
-        found = False
-        for jz in range(max(iz - reach, 0), min(iz + reach + 1, nz)):
-            for jy in range(max(iy - reach, 0), min(iy + reach + 1, ny)):
-                row = (jz * ny + jy) * nx
-                for jx in range(max(ix - reach, 0), min(ix + reach + 1, nx)):
-                    if holds[row + jx]:
-                        found = True
-                        break
-                if found:
-                    break
-            if found:
-                break
-        out[i] = found
+@serial_kernel
+def _fill_gathered(n, order, cap, nb_start, padded, gathered, gather, fill, nb_index):
+    """List, in each row j with ``gather`` set, the active particles that list j, in grid
+    order (the order a scan of j's cells would give them)."""
+    for s in range(n):
+        i = order[s]
+        if gathered[i] == 0:
+            continue
+        base = i * cap
+        for k in range(nb_start[i + 1] - nb_start[i]):
+            j = padded[base + k]
+            if gather[j]:
+                nb_index[fill[j]] = i
+                fill[j] += 1
 
 
 @serial_kernel
@@ -213,7 +220,8 @@ class BucketGrid:
         self.order = np.zeros(0, dtype=np.int64)
         self.start = np.zeros(1, dtype=np.int64)
         self._active = np.ones(0, dtype=np.bool_)
-        self._holds = np.zeros(0, dtype=np.int8)
+        self._no_gather = np.zeros(0, dtype=np.bool_)
+        self._gathered = np.zeros(0, dtype=np.int32)  # per active row: gather-set neighbours
         self.nb_start = np.zeros(1, dtype=np.int64)
         self.nb_index = np.zeros(0, dtype=np.int32)
         # neighbours are first written to rows of _cap slots per particle (one pass over the
@@ -275,13 +283,18 @@ class BucketGrid:
         self.order[:n] = np.arange(n)
 
     def neighbours(self, x: np.ndarray, active: np.ndarray | None = None,
-                   h: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+                   h: float | None = None,
+                   gather: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Step 2: CSR neighbour lists of the bucketed particles, for r <= h.
 
         Returns ``(start, index)``: particle i's neighbours are
         ``index[start[i]:start[i+1]]`` (self excluded). Only particles with
-        ``active[i]`` (bool, n) get a list (default: all); every particle can
-        appear in a list. Call after :meth:`assign` with the same positions.
+        ``active[i]`` (bool, n) get a list from a scan of their cells (default:
+        all); every particle can appear in a list. Particles with ``gather[i]``
+        (bool, n; not active) get the list of the *active* particles within h,
+        read off the active lists by symmetry instead of a scan (wall particles
+        that gather their pressure: no wall-wall pairs, no scan). Call after
+        :meth:`assign` with the same positions.
         """
         h = self.h if h is None else float(h)
         if h > self.cs * self.reach * (1 + 1e-12):
@@ -290,34 +303,41 @@ class BucketGrid:
         h2 = h * h
         if active is None:
             active = self._all_active(n)
-        args = (x, n, self.cell, self.dims, self.reach, self.start, self.order, active, h2)
+        if gather is None:
+            gather = self._none_gather(n)
+        if self._gathered.size < n:
+            self._gathered = np.zeros(max(n, 2 * self._gathered.size), dtype=np.int32)
+        gathered = self._gathered[:n]
+        args = (x, n, self.cell, self.dims, self.reach, self.start, self.order, active, gather,
+                h2)
         while True:
             if self._padded.size < n * self._cap:
                 self._padded = np.zeros(n * self._cap, dtype=np.int32)
-            _scan_neighbours(*args, self._cap, self.nb_start, self._padded)
+            _scan_neighbours(*args, self._cap, self.nb_start, self._padded, gathered)
             most = int(self.nb_start[1: n + 1].max()) if n else 0
             if most <= self._cap:
                 break
             self._cap = most + max(4, most // 8)  # a row overflowed: widen the rows, rescan
+        by_symmetry = bool(gathered.any())
+        if by_symmetry:
+            _count_gathered(n, self.order, self._cap, self.nb_start, self._padded, gathered,
+                            gather)
         total = _prefix(n, self.nb_start)
         if self.nb_index.size < total:
             self.nb_index = np.zeros(int(total * 1.25) + 16, dtype=np.int32)
-        _compact(n, self._cap, self.nb_start, self._padded, self.nb_index)
+        _compact(n, self._cap, self.nb_start, self._padded, active, self.nb_index)
+        if by_symmetry:
+            fill = self.nb_start[:n].copy()
+            _fill_gathered(n, self.order, self._cap, self.nb_start, self._padded, gathered,
+                           gather, fill, self.nb_index)
         return self.nb_start[: n + 1], self.nb_index[:total]
-
-    def near(self, flag: np.ndarray, out: np.ndarray) -> np.ndarray:
-        """Mark in ``out`` (bool, n) every bucketed particle that may lie within h of a
-        particle with ``flag`` set: those whose cell is within ``reach`` cells of a cell
-        holding one (a superset, exact for the search). Call after :meth:`assign`.
-        """
-        ncells = self.ncells
-        if self._holds.size < ncells:
-            self._holds = np.zeros(ncells, dtype=np.int8)
-        _cells_holding(ncells, self.start, self.order, flag, self._holds)
-        _near_cells(self.n, self.cell, self.dims, self.reach, self._holds, out)
-        return out[: self.n]
 
     def _all_active(self, n: int) -> np.ndarray:
         if self._active.size < n:
             self._active = np.ones(max(n, 2 * self._active.size), dtype=np.bool_)
         return self._active[:n]
+
+    def _none_gather(self, n: int) -> np.ndarray:
+        if self._no_gather.size < n:
+            self._no_gather = np.zeros(max(n, 2 * self._no_gather.size), dtype=np.bool_)
+        return self._no_gather[:n]

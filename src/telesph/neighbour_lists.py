@@ -26,7 +26,7 @@ class NeighbourLists:
     def __init__(self, dim: int, h: float, box_lo: np.ndarray, box_hi: np.ndarray, skin: float,
                  sort_every: int, wall_lists: bool):
         """``h`` m; the grid spans the box [box_lo, box_hi] (3,) m plus 2 h; ``wall_lists``:
-        wall particles near a fluid or body particle get lists too (extrapolated walls)."""
+        wall particles get lists of their fluid and body neighbours (extrapolated walls)."""
         self.h = h
         self.skin = float(skin)
         self.radius = (1.0 + self.skin) * h  # m, pairs kept in the lists
@@ -43,7 +43,7 @@ class NeighbourLists:
         self.from_state = False  # build the lists of a restored state as they were
         self.rebuilt = False  # the lists were built in this step
         self._active = np.zeros(0, dtype=np.bool_)  # scratch: particles that get a list
-        self._near = np.zeros(0, dtype=np.bool_)  # scratch: particles near a fluid/body one
+        self._walls = np.zeros(0, dtype=np.bool_)  # scratch: the wall particles
 
     def valid(self, P: Particles) -> bool:
         """Whether the lists of the last build still hold every pair within h: the same
@@ -78,16 +78,15 @@ class NeighbourLists:
             return
         if self._active.size < P.n:
             self._active = np.zeros(P.capacity, dtype=np.bool_)
+            self._walls = np.zeros(P.capacity, dtype=np.bool_)
         # wall particles are sources only: they need no list of their own, except with
-        # extrapolated wall pressure, where those that may reach a fluid or body particle gather
-        active = np.greater_equal(P.arrays["phase"][: P.n], 0, out=self._active[: P.n])
-        if self.wall_lists:
-            if self._near.size < P.n:
-                self._near = np.zeros(P.capacity, dtype=np.bool_)
-            near = self.grid.near(active, self._near[: P.n])
-            np.logical_or(active, near, out=active)
+        # extrapolated wall pressure, where each gathers from the fluid and body particles
+        # within h: read off those particles' lists (no scan of the walls' cells)
+        phase = P.arrays["phase"][: P.n]
+        active = np.greater_equal(phase, 0, out=self._active[: P.n])
+        walls = np.less(phase, 0, out=self._walls[: P.n]) if self.wall_lists else None
         x = P.arrays["x_list"] if self.skin > 0 else P.arrays["x"]
-        self.start, self.index = self.grid.neighbours(x, active)
+        self.start, self.index = self.grid.neighbours(x, active, gather=walls)
         self.from_state = False
 
     def state(self, P: Particles) -> np.ndarray:

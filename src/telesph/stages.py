@@ -115,11 +115,13 @@ def _wall_pressure(ctx: StepContext) -> None:
 
 
 def _forces(ctx: StepContext) -> None:
-    A, k, L = ctx.particles.arrays, ctx.k, ctx.lists
+    A, k, L, S = ctx.particles.arrays, ctx.k, ctx.lists, ctx.scratch
+    if S.q.shape != A["p"].shape or S.q.dtype != A["p"].dtype:
+        S.q, S.q_bb = np.empty_like(A["p"]), np.empty_like(A["p"])
     fluid.pressure_viscosity_acceleration(
         A["x"], A["v"], A["m"], A["rho"], A["p"], A["p_bb"], A["phase"], ctx.particles.n,
         L.start, L.index, k.kc, k.pressure_form, k.mu, k.av, ctx.scene.walls.viscosity,
-        L.wall_lists, ctx.body_pressure, A["a"])
+        L.wall_lists, ctx.body_pressure, S.q, S.q_bb, A["a"])
 
 
 def _springs(ctx: StepContext) -> None:
@@ -226,7 +228,7 @@ def plan(scene: Scene, wall_lists: bool) -> list[Stage]:
     stages.append(Stage(f"pressure force (5, {scene.solver.pressure_force}) + viscosity (6)",
                         (7, 8), ft, "nu = 0: viscosity term skipped"
                         if scene.material.viscosity == 0 else "always", _forces,
-                        ("x", "v", "m", "rho", "p", "p_bb", "phase", "lists"), ("a",)))
+                        ("x", "v", "m", "rho", "p", "p_bb", "phase", "lists"), ("a", "scratch")))
     if has_bodies:
         extra = f" + {len(scene.actuation)} actuation(s)" if scene.actuation else ""
         stages.append(Stage(f"spring-damper force (7){extra}", (9,), "T", "bodies", _springs,
