@@ -8,13 +8,14 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from . import ablation, extremes, profile, scaling, skin, throughput, tradeoff
+from . import ablation, extremes, profile, scaling, shared, skin, throughput, tradeoff
 
 # name -> ``run(out: Path, quick: bool) -> dict``; add new studies here.
 STUDIES: dict[str, Callable[[Path, bool], dict]] = {
     "throughput": throughput.run,
     "scaling": scaling.run_scaling,
     "memory": scaling.run_memory,
+    "shared": shared.run,
     "profile": profile.run,
     "skin": skin.run,
     "tradeoff": tradeoff.run,

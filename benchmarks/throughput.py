@@ -88,6 +88,7 @@ WALLS = ("clamp", "particles")
 DEFAULT_SUPPORT = 1.5  # telesph's default support radius h / l
 MATCHED_SUPPORT = 2.0  # SPlisHSPlasH's support (4 particle radii), fixed in that code
 PYSPH_HDX = 1.0  # PySPH h / dx: its kernels' support is 2 h = 2 dx, as MATCHED_SUPPORT
+PYSPH_DEFAULT_HDX = 1.3  # its dam_break_3d example's own h / dx (support 2.6 dx): a row too
 TARGET_SPLASH = 2.0  # issue 7: telesph (boundary particles) / SPlisHSPlasH at least this
 TARGET_PYSPH = 1.0  # issue 7: faster than PySPH
 BUSY_CORES = 0.1  # a run during which other processes took more cores than this is busy
@@ -229,6 +230,7 @@ def ratios(summaries: list[dict]) -> list[dict]:
         for ref in (s for s in summaries if s["code"] != "telesph"
                     and s["threads"] == t["threads"]):
             a, b = _rate(t), _rate(ref)
+            ea, eb = (s.get("force_evaluations_per_step") or 1 for s in (t, ref))
             out.append({"telesph": t["name"], "reference": ref["name"],
                         "reference_code": ref["code"], "walls": t["walls"],
                         "kernel_variant": t.get("kernel_variant"),
@@ -236,6 +238,9 @@ def ratios(summaries: list[dict]) -> list[dict]:
                         "matched_support": t["support_in_spacings"] == ref["support_in_spacings"],
                         "threads": t["threads"],
                         "ratio": None if a is None or b is None else a / b,
+                        # per evaluation of the forces (PySPH's integrator takes two a step)
+                        "ratio_per_force_evaluation": None if a is None or b is None
+                        else (a * ea) / (b * eb),
                         "reference_status": ref["status"]})
     return out
 
@@ -487,9 +492,12 @@ def table(data: dict) -> str:
     lines.append("")
     lines.append("telesph / reference (median throughput):")
     for r in res["ratios"]:
+        per_eval = r.get("ratio_per_force_evaluation")
         lines.append(f"  {r['telesph']:<{w}} / {r['reference']:<{w}} "
                      + (f"{r['ratio']:6.2f}" if r["ratio"] is not None
-                        else r["reference_status"]))
+                        else r["reference_status"])
+                     + (f" (per force evaluation {per_eval:.2f})" if per_eval is not None
+                        and per_eval != r["ratio"] else ""))
     lines.append("")
     lines.append(f"targets (telesph at support {MATCHED_SUPPORT:g} l, as the references):")
     for t in res["targets"]:
@@ -567,15 +575,16 @@ def build_configs(geo: dict, probes: dict, mode: dict, thread_counts: list[int],
                     "sound_speed": probes["particles"]["sound_speed_m_per_s"],
                     "viscosity": probes["particles"]["viscosity_m2_per_s"]},
             "env": splash_env(t, preload)})
-    for t in thread_counts:
-        configs.append({
-            "name": f"PySPH WCSPH dam_break_3d, support 2dx, {_thread_name(t)}",
-            "code": "PySPH", "walls": "pysph_boundary_particles", "threads": t,
-            "support": 2.0 * PYSPH_HDX,
-            "cfg": {"target_fluid": probes["particles"]["fluid_particles"], "hdx": PYSPH_HDX,
-                    "dt": dt, "steps": mode["steps"], "warmup_steps": REF_WARMUP_STEPS,
-                    "threads": t},
-            "env": {"OMP_NUM_THREADS": str(t)}})
+    for hdx in (PYSPH_HDX, PYSPH_DEFAULT_HDX):
+        for t in thread_counts:
+            configs.append({
+                "name": f"PySPH WCSPH dam_break_3d, support {2 * hdx:g}dx, {_thread_name(t)}",
+                "code": "PySPH", "walls": "pysph_boundary_particles", "threads": t,
+                "support": 2.0 * hdx,
+                "cfg": {"target_fluid": probes["particles"]["fluid_particles"], "hdx": hdx,
+                        "dt": dt, "steps": mode["steps"], "warmup_steps": REF_WARMUP_STEPS,
+                        "threads": t},
+                "env": {"OMP_NUM_THREADS": str(t)}})
     return configs
 
 
@@ -697,7 +706,7 @@ def run(out: Path, quick: bool) -> dict:
         warmups.append(r)
         if c["code"] == "PySPH":  # the spacing it chose for the fluid count: keep it
             for other in configs:
-                if other["code"] == "PySPH":
+                if other["code"] == "PySPH" and other["cfg"]["hdx"] == c["cfg"]["hdx"]:
                     other["cfg"]["dx"] = r["dx_m"]
                     parameters["configs"][other["name"]]["cfg"] = other["cfg"]
             print(f"  PySPH dx = {r['dx_m']} m: {r['fluid_particles']} fluid particles",

@@ -178,7 +178,9 @@ def measure(cfg: dict) -> dict:
         n = fm.numActiveParticles()
         bm = sim.getBoundaryModel(0)
         nb = bm.numberOfParticles()
-        x = np.array(fm.getFieldBuffer("position"), copy=True)[:n].astype(float)
+        raw = np.array(fm.getFieldBuffer("position"), copy=True)
+        precision = str(raw.dtype)  # read from its arrays (its Real type), not assumed
+        x = raw[:n].astype(float)
         v = np.array(fm.getFieldBuffer("velocity"), copy=True)[:n].astype(float)
         xb = np.array([bm.getPosition(i) for i in range(nb)], dtype=float)
         own_nb = np.array([[sim.numberOfNeighbors(0, 0, i), sim.numberOfNeighbors(0, 1, i)]
@@ -235,7 +237,7 @@ def measure(cfg: dict) -> dict:
         "particle_steps_per_s": n * steps / timed_s,
         "sim_time_s": t_end,
         "v_max_m_per_s": float(np.sqrt((v ** 2).sum(axis=1)).max()) if n else 0.0,
-        "precision": "float32",
+        "precision": precision,
         "kernel": kernel_names.get(kernel, f"enum {kernel}"),
         "support_radius_m": support,
         "support_in_spacings": support / l,

@@ -137,18 +137,18 @@ def last_json_line(stdout: str) -> dict:
 
 
 def run_worker(cfg: dict, env_extra: dict | None = None, *, module: str,
-               timeout_s: float = WORKER_TIMEOUT_S) -> dict:
+               timeout_s: float = WORKER_TIMEOUT_S, base_env: dict | None = None) -> dict:
     """Run one worker process (``python -m module cfg``); returns its result plus ``process_s``.
 
     The process starts in :data:`REPO_ROOT` with this process's environment
-    updated by ``env_extra``. Also ``other_cpu_s``: CPU seconds the rest of
+    (or ``base_env``) updated by ``env_extra``. Also ``other_cpu_s``: CPU seconds the rest of
     the machine used while the worker ran (None where /proc/stat is
     missing), and ``other_cores``, that divided by ``process_s``: how many
     cores other work took from the run; ``stderr_tail`` when the worker
     wrote to stderr. Raises :class:`WorkerError` when the worker fails,
     prints no result or runs past ``timeout_s``.
     """
-    env = dict(os.environ)
+    env = dict(os.environ if base_env is None else base_env)
     env.update(env_extra or {})
     cmd = [sys.executable, "-m", module, json.dumps(cfg)]
     busy0, own0 = system_busy_cpu_s(), own_cpu_s()

@@ -1,5 +1,5 @@
-"""``docs/performance.md``: speed, scaling, memory, profile, skin, speed-accuracy trade,
-stability at the extremes and the ablation, from ``benchmarks/output/``.
+"""``docs/performance.md``: speed, scaling, memory, shared machine, profile, skin,
+speed-accuracy trade, stability at the extremes and the ablation, from ``benchmarks/output/``.
 
 Each section is one study's results file (``python -m benchmarks STUDY`` writes it), with
 the commit, machine and date it came from; its tables show only numbers in that file.
@@ -38,6 +38,17 @@ def memory(d: dict, out: Path) -> list[str]:
             for prec, s in d["results"]["summary"].items()]
     return table(["precision", "particles", "peak bytes per particle above the imports",
                   "marginal bytes per particle"], rows)
+
+
+def shared(d: dict, out: Path) -> list[str]:
+    rows = [[r["scene"], r["particles"], r["setup"], r["threads"],
+             fmt(1e3 * r["median_s_per_step_quiet"], 3), fmt(1e3 * r["median_s_per_step_busy"], 3),
+             fmt(r["kept"], 2), fmt(r["kept_of_best"], 2),
+             "pass" if r["passed"] else "**miss**"] for r in d["results"]["rows"]]
+    return table(["scene", "particles", "setup", "threads", "ms per step, quiet",
+                  "ms per step, beside the busy process", "kept (of its own quiet speed)",
+                  "kept (of the best quiet speed)", f"kept >= {d['parameters']['target_kept']:g}"],
+                 rows)
 
 
 def profile(d: dict, out: Path) -> list[str]:
@@ -102,6 +113,7 @@ STUDIES = (
      "codes", throughput),
     ("scaling", "scaling.json", "scaling.png", "Scaling with the particle count", scaling),
     ("memory", "memory.json", "memory.png", "Memory per particle", memory),
+    ("shared", "shared.json", "shared.png", "Speed on a shared machine", shared),
     ("profile", "profile.json", "profile.png", "Where the time goes", profile),
     ("skin", "skin.json", "skin.png", "Neighbour lists with a skin", skin),
     ("tradeoff", "tradeoff.json", "tradeoff.png", "The speed-accuracy trade", tradeoff),

@@ -161,3 +161,37 @@ def test_scaling_memory_and_profile_quick(tmp_path):
         assert sum(r["stage_seconds"].values()) > 0
     box = next(r for r in profile if r["label"] == "telescopic_box_2d")
     assert any("spring" in name for name in box["stage_seconds"])
+
+
+def test_shared_summary_is_busy_over_quiet_throughput():
+    from benchmarks import shared
+
+    runs = [{"scene": "s", "setup": a, "condition": c, "s_per_step": t, "particles": 10,
+             "threads": 2, "omp_wait_policy": None, "gomp_spincount": None}
+            for a, c, t in [("x", "quiet", 1.0), ("x", "quiet", 3.0), ("x", "busy", 4.0),
+                            ("y", "quiet", 0.5), ("y", "busy", 5.0)]]
+    rows = {r["setup"]: r for r in shared.summarise(runs)}
+    assert rows["x"]["median_s_per_step_quiet"] == 2.0
+    assert rows["x"]["kept"] == 0.5 and rows["x"]["passed"]  # half its quiet speed
+    assert rows["x"]["kept_of_best"] == 0.125  # the best quiet is y's 0.5 s
+    assert rows["y"]["kept"] == 0.1 and not rows["y"]["passed"]
+
+
+@pytest.mark.slow
+def test_shared_quick(tmp_path):
+    """Each setup runs in its own process with its own environment: telesph's default spin
+    count where nothing is set, the one a setup names otherwise."""
+    from telesph.parallel import DEFAULT_SPINCOUNT
+
+    r = subprocess.run([sys.executable, "-m", "benchmarks", "shared", "--quick", "--out",
+                        str(tmp_path)], cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    data = json.loads((tmp_path / "shared.json").read_text())
+    rows = {row["setup"]: row for row in data["results"]["rows"]}
+    assert set(rows) == {"telesph default", "spin 300000", "1 thread"}
+    assert rows["telesph default"]["gomp_spincount"] == DEFAULT_SPINCOUNT
+    assert rows["spin 300000"]["gomp_spincount"] == "300000"
+    assert rows["1 thread"]["threads"] == 1 and rows["telesph default"]["threads"] >= 1
+    assert all(row["kept"] > 0 for row in rows.values())
+    assert len(data["results"]["runs"]) == 2 * len(rows)  # quiet and busy
+    assert (tmp_path / "shared.png").stat().st_size > 0

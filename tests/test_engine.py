@@ -55,6 +55,19 @@ def test_serial_switch_selects_serial_variant():
     assert telesph.get_threads() >= 1
 
 
+def test_the_runtime_gets_a_short_spin_unless_the_user_chose_a_wait_policy():
+    from telesph import parallel
+
+    env = {"PATH": "/bin"}
+    assert parallel.configure_runtime(env) == {"GOMP_SPINCOUNT": parallel.DEFAULT_SPINCOUNT}
+    for name in parallel.WAIT_VARIABLES:  # any of them set: telesph sets nothing
+        env = {name: "user's"}
+        assert parallel.configure_runtime(env) == {name: "user's"} and len(env) == 1
+    import os
+
+    assert any(k in os.environ for k in parallel.WAIT_VARIABLES)  # done on import
+
+
 def test_plan_lists_only_needed_stages_in_paper_order():
     sim = Simulation(dam())
     names = [s.name for s in sim.stages]

@@ -22,9 +22,12 @@ divergence check reports them).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import prange
 
+from .kernels import w_density
 from .parallel import parallel_kernel, serial_kernel
 
 MAX_CELLS = 1 << 26  # cells of one grid (its cell-start array: 8 B a cell)
@@ -76,10 +79,16 @@ def counting_sort(cell, n, ncells, start, order):
 
 @parallel_kernel
 def _scan_neighbours(x, n, cell, dims, reach, start, order, active, gather, h2, cap, counts,
-                     padded, gathered):
+                     padded, gathered, dens_mode, m, vol, kc, rho):
     """Write the neighbours of each active particle i into ``padded[i * cap:]`` (at most
     ``cap``), their true count into ``counts[i + 1]`` (0 for inactive particles) and how
     many of them have ``gather`` set into ``gathered[i]``.
+
+    With ``dens_mode`` 0 or 1 it also sums each active particle's density
+    into ``rho`` as :func:`telesph.fluid.density` does (mode 0: mass, 1:
+    rest-volume summation with masses ``m`` and volumes ``vol``, kernel
+    ``kc``), over the same pairs in the same order, so bit for bit: step 3
+    without a second pass over the lists. -1: no density.
 
     One pass over the candidates: a count above ``cap`` means the caller must
     retry with a larger ``cap``. Cells reach ``reach`` cells to each side (cell
@@ -89,11 +98,13 @@ def _scan_neighbours(x, n, cell, dims, reach, start, order, active, gather, h2, 
     slower: the candidates are cheap, the loop exits are not.)
     """
     nx, ny, nz = dims[0], dims[1], dims[2]
+    w0 = w_density(0.0, kc)
     for i in prange(n):
         k = 0
         nw = 0
         base = i * cap
         if active[i]:
+            sr = (m[i] if dens_mode == 0 else vol[i]) * w0
             c = cell[i]
             ix = c % nx
             iy = (c // nx) % ny
@@ -111,11 +122,17 @@ def _scan_neighbours(x, n, cell, dims, reach, start, order, active, gather, h2, 
                         rx = xi0 - x[j, 0]
                         ry = xi1 - x[j, 1]
                         rz = xi2 - x[j, 2]
-                        if rx * rx + ry * ry + rz * rz <= h2 and j != i:
+                        r2 = rx * rx + ry * ry + rz * rz
+                        if r2 <= h2 and j != i:
                             if k < cap:
                                 padded[base + k] = j
                             k += 1
                             nw += gather[j]
+                            if dens_mode >= 0:
+                                w = w_density(math.sqrt(r2), kc)
+                                sr += (m[j] if dens_mode == 0 else vol[j]) * w
+            if dens_mode >= 0:
+                rho[i] = sr if dens_mode == 0 else m[i] / vol[i] * sr
         counts[i + 1] = k
         gathered[i] = nw
 
@@ -221,6 +238,7 @@ class BucketGrid:
         self.start = np.zeros(1, dtype=np.int64)
         self._active = np.ones(0, dtype=np.bool_)
         self._no_gather = np.zeros(0, dtype=np.bool_)
+        self._no_kernel = np.zeros(5)  # kernel constants when no density is summed
         self._gathered = np.zeros(0, dtype=np.int32)  # per active row: gather-set neighbours
         self.nb_start = np.zeros(1, dtype=np.int64)
         self.nb_index = np.zeros(0, dtype=np.int32)
@@ -283,8 +301,8 @@ class BucketGrid:
         self.order[:n] = np.arange(n)
 
     def neighbours(self, x: np.ndarray, active: np.ndarray | None = None,
-                   h: float | None = None,
-                   gather: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                   h: float | None = None, gather: np.ndarray | None = None,
+                   density: tuple | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Step 2: CSR neighbour lists of the bucketed particles, for r <= h.
 
         Returns ``(start, index)``: particle i's neighbours are
@@ -293,7 +311,9 @@ class BucketGrid:
         all); every particle can appear in a list. Particles with ``gather[i]``
         (bool, n; not active) get the list of the *active* particles within h,
         read off the active lists by symmetry instead of a scan (wall particles
-        that gather their pressure: no wall-wall pairs, no scan). Call after
+        that gather their pressure: no wall-wall pairs, no scan). ``density``
+        ``(mode, m, vol, kc, rho)``: also sum the active particles' density into
+        ``rho`` during the scan (see :func:`_scan_neighbours`). Call after
         :meth:`assign` with the same positions.
         """
         h = self.h if h is None else float(h)
@@ -310,10 +330,14 @@ class BucketGrid:
         gathered = self._gathered[:n]
         args = (x, n, self.cell, self.dims, self.reach, self.start, self.order, active, gather,
                 h2)
+        if density is None:  # dummies of the types a density call has: one signature
+            none = np.zeros(1, dtype=x.dtype)
+            density = (-1, none, none, self._no_kernel, none)
         while True:
             if self._padded.size < n * self._cap:
                 self._padded = np.zeros(n * self._cap, dtype=np.int32)
-            _scan_neighbours(*args, self._cap, self.nb_start, self._padded, gathered)
+            _scan_neighbours(*args, self._cap, self.nb_start, self._padded, gathered,
+                             *density)
             most = int(self.nb_start[1: n + 1].max()) if n else 0
             if most <= self._cap:
                 break

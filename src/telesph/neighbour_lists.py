@@ -72,8 +72,15 @@ class NeighbourLists:
         self.rebuilt = True
         self.generation = P.generation
 
-    def find(self, P: Particles) -> None:
-        """Step 2, after a bucketing that built: the lists, from the positions of the build."""
+    def find(self, P: Particles, density: tuple | None = None) -> None:
+        """Step 2, after a bucketing that built: the lists, from the positions of the build.
+
+        ``density`` ``(mode, kc)``: sum the fluid and body densities into ``rho``
+        during the scan (step 3, :meth:`BucketGrid.neighbours`); only without a
+        skin, where every step builds the lists from the current positions.
+        """
+        if density is not None and self.skin > 0:
+            raise ValueError("density in the scan needs lists built at every step (skin 0)")
         if not self.rebuilt:
             return
         if self._active.size < P.n:
@@ -86,7 +93,9 @@ class NeighbourLists:
         active = np.greater_equal(phase, 0, out=self._active[: P.n])
         walls = np.less(phase, 0, out=self._walls[: P.n]) if self.wall_lists else None
         x = P.arrays["x_list"] if self.skin > 0 else P.arrays["x"]
-        self.start, self.index = self.grid.neighbours(x, active, gather=walls)
+        dens = None if density is None else (density[0], P.arrays["m"], P.arrays["vol"],
+                                             density[1], P.arrays["rho"])
+        self.start, self.index = self.grid.neighbours(x, active, gather=walls, density=dens)
         self.from_state = False
 
     def state(self, P: Particles) -> np.ndarray:

@@ -6,16 +6,50 @@ variant (``prange`` runs as ``range``). :func:`set_serial` flips all kernels
 at once, so "is it the threads?" is a one-line experiment, and results at a
 fixed thread count are reproducible. Both variants are cached on disk
 (``cache=True``) under distinct names, so neither recompiles in a new process.
+
+:func:`configure_runtime` (run when this module is imported, before any kernel)
+shortens how long OpenMP threads spin at the end of a parallel loop before
+they sleep, so that a run beside other busy processes keeps its share of the
+cores (benchmarks/shared.py measures it).
 """
 
 from __future__ import annotations
 
+import os
 import types
 from collections.abc import Callable
 
 import numba
 
 _state = {"serial": False}
+
+# Environment variables that set how OpenMP threads wait; if the user set any, telesph
+# sets none. GOMP_SPINCOUNT is libgomp's (numba's "omp" layer on Linux), KMP_BLOCKTIME
+# Intel's / LLVM's.
+WAIT_VARIABLES = ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT", "KMP_BLOCKTIME")
+# libgomp's spin rounds before a waiting thread sleeps (its own default: 300,000). The best
+# of the counts benchmarks/shared.py compares (1,000 / 3,000 / 10,000 / 300,000 / passive):
+# near the full spin's speed on a quiet machine, about its share beside a busy process.
+DEFAULT_SPINCOUNT = "3000"
+
+
+def configure_runtime(environ=os.environ) -> dict[str, str]:
+    """Set ``GOMP_SPINCOUNT`` to :data:`DEFAULT_SPINCOUNT` unless the user set one of
+    :data:`WAIT_VARIABLES`; returns the wait variables in force.
+
+    Effective only before the OpenMP runtime starts (the first parallel
+    kernel of the process): telesph calls it on import. With libgomp's own
+    default a waiting thread spins for milliseconds; beside another busy
+    process it burns the time slice its partner needs, and the shipped 2D dam
+    break fell to a twentieth of its quiet speed. Other OpenMP runtimes
+    (Intel's, LLVM's) ignore the variable: set ``OMP_WAIT_POLICY=PASSIVE`` there.
+    """
+    if not any(k in environ for k in WAIT_VARIABLES):
+        environ["GOMP_SPINCOUNT"] = DEFAULT_SPINCOUNT
+    return {k: environ[k] for k in WAIT_VARIABLES if k in environ}
+
+
+configure_runtime()  # on import: before any parallel kernel starts the OpenMP runtime
 
 
 def set_serial(serial: bool) -> None:

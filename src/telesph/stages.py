@@ -82,6 +82,10 @@ def _neighbours(ctx: StepContext) -> None:
     ctx.lists.find(ctx.particles)
 
 
+def _neighbours_density(ctx: StepContext) -> None:
+    ctx.lists.find(ctx.particles, density=(ctx.k.density_mode, ctx.k.kc))
+
+
 def _slots(ctx: StepContext) -> None:
     """Map stable ids to rows after the reordering (springs address particles by id)."""
     P = ctx.particles
@@ -204,14 +208,19 @@ def plan(scene: Scene, wall_lists: bool) -> list[Stage]:
     if has_bodies:
         stages.append(Stage("map ids to rows (springs)", (1,), "T", "bodies have springs",
                             _slots, ("pid", "bodies"), ("bodies",)))
-    stages += [
-        Stage("find neighbours (5^d cells of h/2)" if skin == 0 else
-              f"find neighbours within {1 + skin:g} h (5^d cells)", (2,), ftw, when,
-              _neighbours, ("x", "x_list", "phase", "lists"), ("lists",)),
-        Stage(f"density (3), {scene.solver.density} summation", (3,), ft,
-              "wall particles lend mass" if wall_particles else "always", _density,
-              ("x", "m", "vol", "phase", "lists"), ("rho",)),
-    ]
+    density = f"density (3), {scene.solver.density} summation"
+    lend = "wall particles lend mass" if wall_particles else "always"
+    if skin == 0:  # the lists are built every step: sum the density in the same scan
+        stages.append(Stage(f"find neighbours (5^d cells of h/2) + {density}", (2, 3), ftw,
+                            f"always; {lend}", _neighbours_density,
+                            ("x", "m", "vol", "phase", "lists"), ("lists", "rho")))
+    else:
+        stages += [
+            Stage(f"find neighbours within {1 + skin:g} h (5^d cells)", (2,), ftw, when,
+                  _neighbours, ("x", "x_list", "phase", "lists"), ("lists",)),
+            Stage(density, (3,), ft, lend, _density, ("x", "m", "vol", "phase", "lists"),
+                  ("rho",)),
+        ]
     if has_bodies:
         variants = ", ".join(sorted({b.ldens for b in scene.body}))
         stages.append(Stage(f"L^dens (8)-(10), rho0 <- L^dens rho0 [{variants}]", (4, 5), "T",
