@@ -147,6 +147,14 @@ def _recorded(paths: str | None) -> str | None:
     return os.pathsep.join(relative_to_repo(p) if p else p for p in paths.split(os.pathsep))
 
 
+def _base_env(c: dict) -> dict | None:
+    """A reference code's worker starts without the OpenMP wait setting telesph put into this
+    process's environment on import (it runs with its own runtime defaults)."""
+    from telesph.parallel import environment_without_ours
+
+    return None if c["code"] == "telesph" else environment_without_ours()
+
+
 def _max_or_none(values) -> float | None:
     vals = [v for v in values if v is not None]
     return max(vals) if vals else None
@@ -676,7 +684,8 @@ def run(out: Path, quick: bool) -> dict:
             home = tempfile.mkdtemp(prefix="telesph-pysph-home-")
             try:
                 r = run_worker({**c["cfg"], "steps": mode["cold_steps"]},
-                               {**c["env"], "HOME": home}, module=WORKERS["PySPH"])
+                               {**c["env"], "HOME": home}, module=WORKERS["PySPH"],
+                               base_env=_base_env(c))
             except WorkerError as exc:
                 reference_failed(c, exc)
                 break
@@ -696,7 +705,7 @@ def run(out: Path, quick: bool) -> dict:
         print(f"warm-up run ({c['name']}) ...", flush=True)
         cfg = {**c["cfg"], "steps": mode["warmup_steps"]}
         try:
-            r = run_worker(cfg, c["env"], module=WORKERS[c["code"]])
+            r = run_worker(cfg, c["env"], module=WORKERS[c["code"]], base_env=_base_env(c))
         except WorkerError as exc:
             if c["code"] == "telesph":
                 raise
@@ -721,7 +730,8 @@ def run(out: Path, quick: bool) -> dict:
                 continue
             for attempt in range(retries + 1):
                 try:
-                    r = run_worker(c["cfg"], c["env"], module=WORKERS[c["code"]])
+                    r = run_worker(c["cfg"], c["env"], module=WORKERS[c["code"]],
+                                   base_env=_base_env(c))
                 except WorkerError as exc:
                     if c["code"] == "telesph":
                         raise

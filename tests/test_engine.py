@@ -66,6 +66,8 @@ def test_the_runtime_gets_a_short_spin_unless_the_user_chose_a_wait_policy():
     import os
 
     assert any(k in os.environ for k in parallel.WAIT_VARIABLES)  # done on import
+    ours = set(parallel._state["set_in_environment"])  # what telesph set (none if the user did)
+    assert not ours & set(parallel.environment_without_ours())
 
 
 def test_plan_lists_only_needed_stages_in_paper_order():

@@ -21,7 +21,7 @@ from collections.abc import Callable
 
 import numba
 
-_state = {"serial": False}
+_state = {"serial": False, "set_in_environment": ()}
 
 # Environment variables that set how OpenMP threads wait; if the user set any, telesph
 # sets none. GOMP_SPINCOUNT is libgomp's (numba's "omp" layer on Linux), KMP_BLOCKTIME
@@ -46,7 +46,15 @@ def configure_runtime(environ=os.environ) -> dict[str, str]:
     """
     if not any(k in environ for k in WAIT_VARIABLES):
         environ["GOMP_SPINCOUNT"] = DEFAULT_SPINCOUNT
+        if environ is os.environ:
+            _state["set_in_environment"] = ("GOMP_SPINCOUNT",)
     return {k: environ[k] for k in WAIT_VARIABLES if k in environ}
+
+
+def environment_without_ours() -> dict[str, str]:
+    """This process's environment less what :func:`configure_runtime` set in it: for
+    starting other programs (the reference codes) with their own OpenMP defaults."""
+    return {k: v for k, v in os.environ.items() if k not in _state["set_in_environment"]}
 
 
 configure_runtime()  # on import: before any parallel kernel starts the OpenMP runtime
