@@ -5,18 +5,22 @@ A Martin & Moyce column (``width`` x ``width`` x 2 ``width``, spacing
 telesph's CFL estimate of the scene at rest, no output. Configurations, each
 at 1 thread and at all cores:
 
-- telesph, walls ``clamp`` (position clamp, fluid only) and ``particles``
-  (static boundary particles, also bucketed and searched), at its default
-  kernel support (1.5 l) and at 2 l, the support SPlisHSPlasH has fixed
-  (``MATCHED_SUPPORT``);
+- telesph with its defaults (kernel, EOS, density, pressure force: read
+  from the scene and written to ``results.setups``), walls ``clamp``
+  (position clamp, fluid only) and ``particles`` (static boundary
+  particles, also bucketed and searched), at its default support 2 l, the
+  one SPlisHSPlasH has fixed (``MATCHED_SUPPORT``); with boundary particles
+  also at the paper's support 1.5 l and in float32;
 - pySPlisHSPlasH's WCSPH on the same lattice in the same tank with Akinci
   boundary particles, their surface ``SPLASH_WALL_GAP`` spacings from the
   fluid (0.1 l further out than telesph's first wall layer: there the
   Akinci layer gives the wall-side fluid its rest density; at 1 l the start
   is 6 % overdense and shocks) (:mod:`refcodes.splash`);
 - PySPH's WCSPH scheme on its own ``dam_break_3d`` example, at the spacing
-  that gives about the same fluid count, support 2 dx
-  (:mod:`refcodes.pysph_dam_break_3d`).
+  that gives about the same fluid count, support 2 dx and at the example's
+  own hdx 1.3 (support 2.6 dx) (:mod:`refcodes.pysph_dam_break_3d`); its
+  integrator evaluates the forces twice a step, so every ratio is also given
+  per force evaluation.
 
 The reference codes come from the ``reference`` extra (``pip install
 pysplishsplash pysph``); one that is not installed is recorded as "not
@@ -85,12 +89,14 @@ SPACING = 0.01  # fluid lattice spacing l, m
 TANK_RATIO = 4.0  # tank length / column width (the default 1.6 m / 0.4 m)
 DT_SAFETY = 0.9  # fixed dt = DT_SAFETY x the CFL estimate at rest
 WALLS = ("clamp", "particles")
-DEFAULT_SUPPORT = 1.5  # telesph's default support radius h / l
+DEFAULT_SUPPORT = 2.0  # telesph's default support radius h / l (solver.support_ratio)
+PAPER_SUPPORT = 1.5  # the paper's (r_e = 1.5 l): a row too
 MATCHED_SUPPORT = 2.0  # SPlisHSPlasH's support (4 particle radii), fixed in that code
 PYSPH_HDX = 1.0  # PySPH h / dx: its kernels' support is 2 h = 2 dx, as MATCHED_SUPPORT
 PYSPH_DEFAULT_HDX = 1.3  # its dam_break_3d example's own h / dx (support 2.6 dx): a row too
-TARGET_SPLASH = 2.0  # issue 7: telesph (boundary particles) / SPlisHSPlasH at least this
-TARGET_PYSPH = 1.0  # issue 7: faster than PySPH
+TARGET_SPLASH = 3.0  # telesph (boundary particles) / SPlisHSPlasH at least this, 1 and 2 threads
+TARGET_PYSPH = 1.0  # faster than PySPH
+TARGET_THREAD_SPEEDUP = 1.8  # telesph (boundary particles, 2 l): 2 threads / 1 thread
 BUSY_CORES = 0.1  # a run during which other processes took more cores than this is busy
 BUSY_RETRIES = 4  # redo a busy run at most this often
 BUSY_PAUSE_S = 10.0  # wait before redoing a busy run, s
@@ -132,11 +138,19 @@ def probe_scene(geo: dict, walls: str) -> dict:
     sim = Simulation(scenes.dam_break(dim=3, spacing=geo["spacing"], width=geo["width"],
                                       tank=geo["tank"], walls=walls))
     dt_cfl = sim.dt_estimate()
+    sc = sim.scene
     return {"fluid_particles": sim.particles.count(PHASE_FLUID),
             "wall_particles": sim.particles.count(PHASE_WALL),
             "dt_cfl_s": dt_cfl, "dt_s": DT_SAFETY * dt_cfl,
             "sound_speed_m_per_s": float(sim.k.sound_speed),
-            "viscosity_m2_per_s": float(sim.k.nu)}
+            "viscosity_m2_per_s": float(sim.k.nu),
+            # the defaults the telesph rows run with (the setups' description reads these)
+            "kernel": sc.solver.kernel, "support_ratio": sc.solver.support_ratio,
+            "eos": sc.material.eos, "clamp_negative": sc.material.clamp_negative,
+            "density": sc.solver.density, "pressure_force": sc.solver.pressure_force,
+            "artificial_viscosity": sc.material.artificial_viscosity,
+            "wall_pressure": sc.walls.effective_pressure(), "wall_volume": sc.walls.volume,
+            "precision": sc.solver.precision}
 
 
 def _recorded(paths: str | None) -> str | None:
@@ -186,7 +200,8 @@ def _redo_busy(r: dict, attempt: int, label: str, what: str, discarded: list,
 
 def _base_entry(c: dict) -> dict:
     return {"name": c["name"], "code": c["code"], "walls": c["walls"], "threads": c["threads"],
-            "support_in_spacings": c["support"], "kernel_variant": c.get("kernel")}
+            "support_in_spacings": c["support"], "kernel_variant": c.get("kernel"),
+            "precision_variant": c.get("precision")}
 
 
 def summarise(c: dict, runs: list[dict]) -> dict:
@@ -265,22 +280,34 @@ def targets(rat: list[dict], thread_counts: list[int]) -> list[dict]:
             mine = [r for r in rat if r["reference_code"] == code and r["threads"] == t
                     and r["walls"] == "particles"]
             row = next((r for r in mine if r["matched_support"]
-                        and r.get("kernel_variant") is None), None)
-            default = next((r for r in mine if r["support_in_spacings"] == DEFAULT_SUPPORT),
-                           None)
-            cubic = next((r for r in mine if r.get("kernel_variant") == "cubic_spline"), None)
+                        and r.get("kernel_variant") is None
+                        and r.get("precision_variant") is None), None)
+            paper = next((r for r in mine if r["support_in_spacings"] == PAPER_SUPPORT), None)
+            single = next((r for r in mine if r.get("precision_variant") == "float32"), None)
             ratio = None if row is None else row["ratio"]
             out.append({
                 "target": what, "reference_code": code, "threads": t, "goal_ratio": goal,
                 "support_in_spacings": MATCHED_SUPPORT, "ratio": ratio,
                 "passed": None if ratio is None else (ratio >= goal if goal > 1.0
                                                       else ratio > goal),
-                "ratio_at_default_support": None if default is None else default["ratio"],
-                "ratio_with_cubic_spline": None if cubic is None else cubic["ratio"],
+                "ratio_at_paper_support": None if paper is None else paper["ratio"],
+                "ratio_in_float32": None if single is None else single["ratio"],
                 "status": "measured" if ratio is not None else
                 (row["reference_status"] if row else "not configured"),
             })
     return out
+
+
+def thread_speedup(summaries: list[dict], thread_counts: list[int]) -> dict:
+    """telesph's own speed-up from 1 thread to the most, boundary particles at 2 l."""
+    rows = {s["threads"]: s for s in summaries if s["code"] == "telesph"
+            and s["walls"] == "particles" and s["support_in_spacings"] == MATCHED_SUPPORT
+            and s.get("kernel_variant") is None and s.get("precision_variant") is None}
+    lo, hi = min(thread_counts), max(thread_counts)
+    a, b = (_rate(rows[t]) if t in rows else None for t in (lo, hi))
+    ratio = None if a is None or b is None or lo == hi else b / a
+    return {"threads": [lo, hi], "speed_up": ratio, "goal": TARGET_THREAD_SPEEDUP,
+            "passed": None if ratio is None else ratio >= TARGET_THREAD_SPEEDUP}
 
 
 def setups(summaries: list[dict], runs: list[dict], probes: dict, geo: dict) -> dict:
@@ -298,6 +325,7 @@ def setups(summaries: list[dict], runs: list[dict], probes: dict, geo: dict) -> 
             continue
         if code == "telesph":
             sup = sorted({s["support_in_spacings"] for s in summaries if s["code"] == code})
+            pp = probes["particles"]
             out[code] = {
                 "telesph_file": r.get("telesph_file"),
                 "geometry": f"telesph scenes.dam_break(dim=3): column {geo['width']:.3g} x "
@@ -305,22 +333,23 @@ def setups(summaries: list[dict], runs: list[dict], probes: dict, geo: dict) -> 
                             f"{geo['tank']:.3g} x {geo['width']:.3g} x {2.5 * geo['width']:.3g}"
                             " m, fluid lattice sites at (i + 1/2) l",
                 "spacing_m": geo["spacing"],
-                "kernel": "muller: poly6 density, spiky pressure gradient, viscosity Laplacian "
-                          "(the rows named 'cubic spline': the cubic spline, its Laplacian "
-                          "from the gradient, as SPlisHSPlasH's)",
+                "kernel": f"{pp['kernel']} (the scene's default)",
                 "support_in_spacings": sup,
                 "neighbours_per_fluid_particle": {
                     s["name"]: [s["median_fluid_neighbours"], s["median_wall_neighbours"]]
                     for s in summaries if s["code"] == code},
-                "density": "summation over fluid and wall particles",
-                "eos": f"linear: p = c^2 (rho - rho0), negative p clamped to 0, c = "
-                       f"{probes['clamp']['sound_speed_m_per_s']:.4g} m/s",
-                "pressure_force": "consistent symmetric (Monaghan 1992)",
-                "viscosity": f"Laplacian form, nu = {probes['clamp']['viscosity_m2_per_s']:g} "
+                "density": f"{pp['density']} summation over fluid and wall particles",
+                "eos": f"{pp['eos']}" + (", negative p clamped to 0" if pp["clamp_negative"]
+                                         else "")
+                       + f", c = {pp['sound_speed_m_per_s']:.4g} m/s",
+                "pressure_force": f"{pp['pressure_force']}, artificial viscosity alpha = "
+                                  f"{pp['artificial_viscosity']:g}",
+                "viscosity": f"Laplacian form, nu = {pp['viscosity_m2_per_s']:g} "
                              "m^2/s, wall particles in the sum (no-slip)",
                 "walls": {"clamp": "position clamp onto the tank faces, v = 0 (fluid only)",
-                          "particles": f"{probes['particles']['wall_particles']} static wall "
-                                       "particles, lattice volume, layers covering the support"},
+                          "particles": f"{pp['wall_particles']} static wall particles, "
+                                       f"{pp['wall_volume']} volume, {pp['wall_pressure']} "
+                                       "pressure, layers covering the support"},
                 "integrator": "symplectic Euler, one force evaluation per step",
                 "dt_s": r["dt_s"], "precision": r.get("precision"),
                 "threads": f"numba, threading layer {r.get('threading_layer')}",
@@ -452,7 +481,7 @@ def plot(path: Path, data: dict) -> None:
         err = [[m - c["min_particle_steps_per_s"] / 1e6], [c["max_particle_steps_per_s"] / 1e6
                                                           - m]]
         hatch = "//" if c["code"] == "telesph" and c["support_in_spacings"] != MATCHED_SUPPORT \
-            else None
+            else ".." if c.get("precision_variant") else None
         ax.barh(y, m, xerr=err, capsize=3, color=colour, hatch=hatch, edgecolor="white")
         ax.text(m + err[1][0] + 0.01 * top, y, f"{m:.2f}", va="center", fontsize=8)
     ax.set_yticks(ys, [c["name"] for c in configs], fontsize=8)
@@ -463,8 +492,9 @@ def plot(path: Path, data: dict) -> None:
     counts = sorted({c["fluid_particles"] for c in configs if c["status"] == "measured"})
     fig.suptitle(f"3D dam break, {'/'.join(str(n) for n in counts)} fluid particles, "
                  f"{p['steps']} steps, fixed dt\nmedian of {reps} run{'s' if reps > 1 else ''}"
-                 " in turns (bars: min-max)\nhatched: telesph at its default support 1.5 l, "
-                 "the rest at 2 l; PySPH: 2 force evaluations per step", fontsize=9)
+                 " in turns (bars: min-max)\nhatched: telesph at the paper's support 1.5 l, "
+                 "dotted: float32, the rest at 2 l; PySPH: 2 force evaluations per step",
+                 fontsize=9)
     fig.get_layout_engine().set(rect=(0.0, 0.04, 1.0, 0.96))  # room for the footer
     footer(fig, data)
     with atomic_path(path) as tmp:
@@ -511,14 +541,19 @@ def table(data: dict) -> str:
     for t in res["targets"]:
         verdict = ("PASS" if t["passed"] else "FAIL") if t["passed"] is not None \
             else t["status"]
-        extra = (f" (at telesph's default {DEFAULT_SUPPORT:g} l: "
-                 f"{t['ratio_at_default_support']:.2f})"
-                 if t["ratio_at_default_support"] is not None else "")
-        if t.get("ratio_with_cubic_spline") is not None:
-            extra += f" (cubic spline at {MATCHED_SUPPORT:g} l: {t['ratio_with_cubic_spline']:.2f})"
+        extra = (f" (at the paper's support {PAPER_SUPPORT:g} l: "
+                 f"{t['ratio_at_paper_support']:.2f})"
+                 if t.get("ratio_at_paper_support") is not None else "")
+        if t.get("ratio_in_float32") is not None:
+            extra += f" (telesph in float32: {t['ratio_in_float32']:.2f})"
         lines.append(f"  {t['target']}, {t['threads']} thread(s): "
                      + (f"{t['ratio']:.2f} -> " if t["ratio"] is not None else "")
                      + verdict + extra)
+    sp = res.get("thread_speedup")
+    if sp and sp["speed_up"] is not None:
+        lines.append(f"  telesph boundary particles, {sp['threads'][0]} -> {sp['threads'][1]} "
+                     f"threads: {sp['speed_up']:.2f} x -> "
+                     f"{'PASS' if sp['passed'] else 'FAIL'} (>= {sp['goal']:g})")
     cold, warm = res["compile"], res["compile"]["warm_first_step_s_median"]
     lines.append("")
     lines.append(f"telesph first step, cold numba cache ({cold['config']}): "
@@ -556,19 +591,23 @@ def _thread_name(t: int) -> str:
 def build_configs(geo: dict, probes: dict, mode: dict, thread_counts: list[int],
                   refs: dict) -> list[dict]:
     """Every configuration of the study: name, code, walls, threads, worker cfg and env."""
-    def telesph(walls: str, t: int, support: float, kernel: str | None = None) -> dict:
-        name = f"telesph {walls}, " + (f"{kernel.replace('_', ' ')}, " if kernel else "")
+    def telesph(walls: str, t: int, support: float, kernel: str | None = None,
+                precision: str | None = None) -> dict:
+        name = (f"telesph {walls}, " + (f"{kernel.replace('_', ' ')}, " if kernel else "")
+                + (f"{precision}, " if precision else ""))
         cfg = {"walls": walls, "threads": t, "spacing": geo["spacing"], "width": geo["width"],
                "tank": geo["tank"], "dt": probes[walls]["dt_s"], "steps": mode["steps"],
-               "support_ratio": support, **({"kernel": kernel} if kernel else {})}
+               "support_ratio": support, **({"kernel": kernel} if kernel else {}),
+               **({"precision": precision} if precision else {})}
         return {"name": f"{name}support {support:g}l, {_thread_name(t)}", "code": "telesph",
                 "walls": walls, "threads": t, "support": support, "kernel": kernel,
-                "cfg": cfg, "env": {}}
+                "precision": precision, "cfg": cfg, "env": {}}
 
-    configs = [telesph(walls, t, support) for support in (DEFAULT_SUPPORT, MATCHED_SUPPORT)
-               for walls in WALLS for t in thread_counts]
-    # SPlisHSPlasH's own kernel, at its support: kernel parity
-    configs += [telesph("particles", t, MATCHED_SUPPORT, "cubic_spline") for t in thread_counts]
+    # the defaults (the support SPlisHSPlasH has), then the paper's support and float32
+    configs = [telesph(walls, t, MATCHED_SUPPORT) for walls in WALLS for t in thread_counts]
+    configs += [telesph("particles", t, PAPER_SUPPORT) for t in thread_counts]
+    configs += [telesph("particles", t, MATCHED_SUPPORT, precision="float32")
+                for t in thread_counts]
     dt = probes["particles"]["dt_s"]
     preload = refs["pySPlisHSPlasH"].get("ld_preload")
     for t in thread_counts:
@@ -635,9 +674,11 @@ def run(out: Path, quick: bool) -> dict:
         "warmup_steps": mode["warmup_steps"], "cold_steps": mode["cold_steps"],
         "reference_warmup_steps": REF_WARMUP_STEPS,
         "busy_cores": BUSY_CORES, "busy_retries": retries,
-        "default_support": DEFAULT_SUPPORT, "matched_support": MATCHED_SUPPORT,
+        "default_support": DEFAULT_SUPPORT, "paper_support": PAPER_SUPPORT,
+        "matched_support": MATCHED_SUPPORT,
         "pysph_hdx": PYSPH_HDX,
-        "targets": {"pySPlisHSPlasH": TARGET_SPLASH, "PySPH": TARGET_PYSPH},
+        "targets": {"pySPlisHSPlasH": TARGET_SPLASH, "PySPH": TARGET_PYSPH,
+                    "thread_speedup": TARGET_THREAD_SPEEDUP},
         "configs": {c["name"]: {"code": c["code"], "cfg": c["cfg"], "env": c["env"]}
                     for c in configs},
         "references": refs,
@@ -788,6 +829,7 @@ def run(out: Path, quick: bool) -> dict:
         **metadata(NAME, thread_counts, parameters, quick, source_at_start),
         "results": {"configs": summaries, "ratios": rat,
                     "targets": targets(rat, thread_counts),
+                    "thread_speedup": thread_speedup(summaries, thread_counts),
                     "setups": st, "differences": differences(st, summaries),
                     "compile": compile_info, "reference_compile": reference_compile,
                     "reference_errors": errors,

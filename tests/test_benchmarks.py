@@ -32,7 +32,7 @@ def test_throughput_quick(tmp_path):
             for code in ("pySPlisHSPlasH", "PySPH")}
     threads = sorted({c["threads"] for c in telesph})
     for code, entries in refs.items():
-        assert sorted(c["threads"] for c in entries) == threads, code
+        assert sorted({c["threads"] for c in entries}) == threads, code
         installed = data["parameters"]["references"][code]["installed"]
         for c in entries:
             if installed:
@@ -47,10 +47,10 @@ def test_throughput_quick(tmp_path):
         (code, t) for code in refs for t in threads}
     for t in res["targets"]:
         assert (t["passed"] is None) == (t["ratio"] is None)
-    # the kernel-parity rows (SPlisHSPlasH's cubic spline) are measured but judge no target
-    cubic = [c for c in telesph if c["kernel_variant"] == "cubic_spline"]
-    assert sorted(c["threads"] for c in cubic) == threads
-    assert all(c["kernel"] == "cubic_spline" and c["walls"] == "particles" for c in cubic)
+    # the float32 rows are measured but judge no target
+    single = [c for c in telesph if c["precision_variant"] == "float32"]
+    assert sorted(c["threads"] for c in single) == threads
+    assert all(c["precision"] == "float32" and c["walls"] == "particles" for c in single)
     assert res["differences"]
     _check_without_references(data, tmp_path)
 
