@@ -27,9 +27,10 @@ _state = {"serial": False, "set_in_environment": ()}
 # sets none. GOMP_SPINCOUNT is libgomp's (numba's "omp" layer on Linux), KMP_BLOCKTIME
 # Intel's / LLVM's.
 WAIT_VARIABLES = ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT", "KMP_BLOCKTIME")
-# libgomp's spin rounds before a waiting thread sleeps (its own default: 300,000). The best
-# of the counts benchmarks/shared.py compares (1,000 / 3,000 / 10,000 / 300,000 / passive):
-# near the full spin's speed on a quiet machine, about its share beside a busy process.
+# libgomp's spin rounds before a waiting thread sleeps (its own default: 300,000). Picked as
+# the best of 1,000 / 3,000 / 10,000 / passive in one exploratory run of benchmarks/shared.py
+# (near the full spin's quiet speed, its share beside a busy process); the committed run's
+# numbers, where 1,000 kept a little more, are in docs/performance.md.
 DEFAULT_SPINCOUNT = "3000"
 
 
