@@ -104,7 +104,9 @@ def _scan_neighbours(x, n, cell, dims, reach, start, order, active, gather, h2, 
         nw = 0
         base = i * cap
         if active[i]:
-            sr = (m[i] if dens_mode == 0 else vol[i]) * w0
+            sr = 0.0
+            if dens_mode >= 0:  # (without a density the arrays are 1-element dummies)
+                sr = (m[i] if dens_mode == 0 else vol[i]) * w0
             c = cell[i]
             ix = c % nx
             iy = (c // nx) % ny
