@@ -81,7 +81,7 @@ def _run_one(scene: str, setup: dict, steps: int) -> dict:
     variable (this process's telesph set one at import), plus the setup's."""
     env = {k: v for k, v in os.environ.items() if k not in WAIT_VARIABLES}
     return run_worker({"scene": scene, "threads": setup["threads"], "steps": steps},
-                      {**setup["env"]}, module=WORKER, timeout_s=1800.0, base_env=env)
+                      setup["env"], module=WORKER, timeout_s=1800.0, base_env=env)
 
 
 def summarise(runs: list[dict]) -> list[dict]:
