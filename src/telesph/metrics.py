@@ -6,7 +6,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
 
 
 def sheet_envelope(x_body: np.ndarray, lo: np.ndarray, bin_width: float, nbins: np.ndarray
@@ -27,6 +26,8 @@ def sheet_envelope(x_body: np.ndarray, lo: np.ndarray, bin_width: float, nbins: 
     if empty.all():
         return np.full(tuple(nbins), np.nan)
     if empty.any():
+        from scipy import ndimage  # here, not at import: it costs every process ~0.5 s
+
         nearest = ndimage.distance_transform_edt(empty, return_distances=False,
                                                  return_indices=True)
         env = env[tuple(nearest)]
