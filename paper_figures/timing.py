@@ -6,7 +6,7 @@ Each 3D scene as shipped (the default resolution) is built, stepped once
 thread and at every core, median of 3 runs in turns. The paper measured
 0.28 s (membrane, 4.1), 0.12 s (box, 4.2) and 0.87 s (jellyfish, 4.3) per
 step on an Intel Core2 6700 at 2.66 GHz and gave no particle counts.
-``--quick``: the 2D scenes, 20 steps, one run each.
+``--quick``: the 2D scenes, 20 steps, one run each, all in one process.
 """
 
 from __future__ import annotations
@@ -26,28 +26,35 @@ STEPS = 200
 _CHILD = """
 import json, sys, time
 from telesph import Simulation, scenefile, set_threads
-name, steps, threads = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
-set_threads(threads)
-t0 = time.perf_counter()
-sim = Simulation(scenefile.load(name))
-t1 = time.perf_counter()
-sim.step()
-t2 = time.perf_counter()
-sim.run(steps=steps)
-t3 = time.perf_counter()
-P = sim.particles
-counts = {"fluid": int((P["phase"] == 0).sum()), "body": int((P["phase"] > 0).sum()),
-          "wall": int((P["phase"] < 0).sum())}
-print(json.dumps({"setup_s": t1 - t0, "first_step_s": t2 - t1, "per_step_s": (t3 - t2) / steps,
-                  "sim_time_per_step_s": sim.t / sim.step_count, **counts}))
+for name, steps, threads in json.loads(sys.argv[1]):
+    set_threads(threads)
+    t0 = time.perf_counter()
+    sim = Simulation(scenefile.load(name))
+    t1 = time.perf_counter()
+    sim.step()
+    t2 = time.perf_counter()
+    sim.run(steps=steps)
+    t3 = time.perf_counter()
+    P = sim.particles
+    counts = {"fluid": int((P["phase"] == 0).sum()), "body": int((P["phase"] > 0).sum()),
+              "wall": int((P["phase"] < 0).sum())}
+    print(json.dumps({"setup_s": t1 - t0, "first_step_s": t2 - t1,
+                      "per_step_s": (t3 - t2) / steps,
+                      "sim_time_per_step_s": sim.t / sim.step_count, **counts}), flush=True)
 """
+
+
+def measure_in_one_process(jobs: list[tuple[str, int, int]]) -> list[dict]:
+    """Run each (scene, steps, threads) in turn in one fresh process: per job the setup,
+    the first step and the mean seconds per step over ``steps``."""
+    out = subprocess.run([sys.executable, "-c", _CHILD, json.dumps(jobs)],
+                         capture_output=True, text=True, check=True)
+    return [json.loads(line) for line in out.stdout.strip().splitlines()[-len(jobs):]]
 
 
 def measure(scene: str, steps: int, threads: int) -> dict:
     """One fresh process: setup, first step, and mean seconds per step over ``steps``."""
-    out = subprocess.run([sys.executable, "-c", _CHILD, scene, str(steps), str(threads)],
-                         capture_output=True, text=True, check=True)
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    return measure_in_one_process([(scene, steps, threads)])[0]
 
 
 def make(out: Path, quick: bool) -> list[Path]:
@@ -57,13 +64,16 @@ def make(out: Path, quick: bool) -> list[Path]:
     out = Path(out)
     dim, steps, repeats = (2, 20, 1) if quick else (3, STEPS, 3)
     thread_counts = sorted({1, max_threads()})
+    if quick:  # one process for every run (its first run also pays the kernel loading)
+        jobs = [(f"{name}_{dim}d", steps, n) for name in PAPER for n in thread_counts]
+        done = iter(measure_in_one_process(jobs))
     rows = []
     for name in PAPER:
         scene = f"{name}_{dim}d"
         runs = {n: [] for n in thread_counts}
         for _ in range(repeats):  # in turns, so drifts of the machine hit every count alike
             for n in thread_counts:
-                runs[n].append(measure(scene, steps, n))
+                runs[n].append(next(done) if quick else measure(scene, steps, n))
         row = {"scene": scene, "paper_s": PAPER[name], **{k: runs[1][0][k] for k in
                                                           ("fluid", "body", "wall")}}
         for n in thread_counts:

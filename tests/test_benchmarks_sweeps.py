@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -16,6 +18,7 @@ def run_study(name: str, out: Path) -> None:
     assert r.returncode == 0, r.stderr[-3000:]
 
 
+@pytest.mark.slow
 def test_extremes_quick_every_run_ends_finite_or_stopped(tmp_path):
     run_study("extremes", tmp_path)
     data = json.loads((tmp_path / "extremes.json").read_text())
@@ -35,6 +38,7 @@ def test_extremes_quick_every_run_ends_finite_or_stopped(tmp_path):
     assert (tmp_path / "extremes.png").stat().st_size > 0
 
 
+@pytest.mark.slow
 def test_ablation_quick_table(tmp_path):
     run_study("ablation", tmp_path)
     folder = tmp_path / "ablation_membrane_quick"
@@ -50,6 +54,22 @@ def test_ablation_quick_table(tmp_path):
     table = (folder / "ablation.md").read_text()
     assert table.count("| rest_volume_hybrid |") == 2 and table.count("| off |") == 2
     assert (folder / "sweep.png").stat().st_size > 0
+
+
+def test_ablation_table_has_a_line_per_run_and_writes_nan_as_its_column_says():
+    from benchmarks.ablation import COLUMNS, markdown
+
+    rows = [{"body[0].ldens": "off", "body[0].layers": 1, "status": "completed",
+             "leaked_peak": 12.0, "leaked_final": 3.0, "leaked_peak_fraction": 0.02,
+             "t_first_leak": float("nan"), "t_on_floor": 4.25, "body1_com_z_min": -1.5,
+             "wall_s": 9.96}]
+    table = markdown(rows).splitlines()
+    assert len(table) == 3 and table[1] == "|" + "---|" * len(COLUMNS)
+    cells = [c.strip() for c in table[2].strip("|").split("|")]
+    assert cells == ["off", "1", "completed", "12", "3", "2.00%", "never", "4.2", "-1.50",
+                     "10.0"]
+    assert [c.strip() for c in markdown([{}]).splitlines()[2].strip("|").split("|")] == [
+        nan for _, _, _, nan in COLUMNS]
 
 
 def test_extremes_miss_names_the_runaway_of_the_fixed_dt_completions():

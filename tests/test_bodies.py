@@ -209,7 +209,7 @@ def test_free_bodies_conserve_momentum_through_springs_and_collisions():
     assert contacts > 1, "the bodies never collided: the test would not test collisions"
 
 
-@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("dim", [2, pytest.param(3, marks=pytest.mark.slow)])
 def test_bodies_dropped_onto_each_other_do_not_interpenetrate(dim):
     n = 6 if dim == 2 else 4
     base = (-n * LB / 2,) * (dim - 1)
@@ -285,7 +285,7 @@ def test_shapes_and_points_from_a_mesh_file(tmp_path):
     assert sim.bodies.springs > 0
 
 
-@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("dim", [2, pytest.param(3, marks=pytest.mark.slow)])
 def test_strain_actuation_contracts_a_free_body_uniformly(dim):
     """unit = "strain": springs carry k r0 eps, so the body settles at (1 - eps) of its size."""
     from telesph.scene import Actuation

@@ -1,5 +1,7 @@
 """SPH forces: momentum conservation, repulsion, EOS, hydrostatics, settling."""
 
+import functools
+
 import numpy as np
 import pytest
 from conftest import blob_scene
@@ -122,6 +124,7 @@ def column_slope(sim, spacing):
     return -slope / (sim.scene.material.rest_density * 9.81)
 
 
+@functools.cache  # two tests share the consistent column
 def settled_slope(kernel, ratio, form, walls, t_end=3.0):
     sc = scenes.hydrostatic(dim=2, spacing=0.05, walls=walls, kernel=kernel,
                             support_ratio=ratio, pressure_force=form)

@@ -1,4 +1,4 @@
-"""The paper's timing table script (quick: the 2D scenes, 20 steps, one run each)."""
+"""The paper's timing table script (quick: the 2D scenes, 20 steps, one run each, one process)."""
 
 import json
 

@@ -1,7 +1,10 @@
 """Reliability: every bad input ends in one line and exit 2, no stop loses work.
 
-Each case runs the command line as a subprocess (as a user would meet it)
-and asserts its exit status and its one-line message: bad scene files and
+Each case runs the command line and asserts its exit status and its one-line
+message: in this process (``cli.main``, with stdout and stderr captured and any
+escaping exception printed as the traceback a user would see), or as a
+subprocess where a process is what is tested (a memory cap, signals, a lock,
+the exit of ``python -m telesph.cli`` itself). The cases: bad scene files and
 values, sizes refused before anything is allocated (under a memory cap, so
 an attempted allocation would fail the test), mesh files meshio cannot read,
 output folders that cannot be written, infinite end times, SIGTERM at any
@@ -13,13 +16,18 @@ disk cache against kernels compiled in the process.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
+import logging
 import os
 import resource
 import signal
 import subprocess
 import sys
 import time
+import traceback
+import warnings
 from pathlib import Path
 
 import meshio
@@ -36,18 +44,57 @@ def _cap_memory():
     resource.setrlimit(resource.RLIMIT_AS, (CAP, CAP))
 
 
-def telesph(*args, cwd=None, cap=False, timeout=120):
-    """Run the command line; returns (exit status, stderr lines that start with 'telesph:',
+def _in_process(argv: list[str], cwd=None) -> tuple[int, str]:
+    """``telesph.cli.main(argv)`` here: (exit status, stderr). An exception that escapes
+    is printed as the interpreter would print it; the thread count, the serial switch,
+    the working folder and the logging handlers are restored after."""
+    from telesph import cli, parallel
+
+    err = io.StringIO()
+    threads, serial, here = parallel.thread_count(), parallel.is_serial(), os.getcwd()
+    handler = logging.StreamHandler(err)  # the command's log lines go to its stderr
+    log = logging.getLogger("telesph")
+    log.addHandler(handler)
+    try:
+        if cwd is not None:
+            os.chdir(cwd)
+        with (contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err),
+              warnings.catch_warnings()):
+            # warnings print to the command's stderr, as they would outside pytest
+            warnings.showwarning = lambda msg, cat, name, line, file=None, text=None: err.write(
+                warnings.formatwarning(msg, cat, name, line, text))
+            try:
+                code = cli.main(argv)
+            except SystemExit as stop:  # argparse's refusals, a run's own exit
+                code = stop.code if isinstance(stop.code, int) else int(stop.code is not None)
+            except Exception:
+                traceback.print_exc()
+                code = 1
+    finally:
+        os.chdir(here)
+        log.removeHandler(handler)
+        parallel.set_threads(threads)
+        parallel.set_serial(serial)
+    return int(code or 0), err.getvalue()
+
+
+def telesph(*args, cwd=None, cap=False, timeout=120, process=False):
+    """Run the command line (a subprocess under a memory cap or when ``process`` is set,
+    else in this process); returns (exit status, stderr lines that start with 'telesph:',
     the whole stderr)."""
-    r = subprocess.run([*CLI, *map(str, args)], capture_output=True, text=True, cwd=cwd,
-                       timeout=timeout, preexec_fn=_cap_memory if cap else None)
-    said = [line for line in r.stderr.splitlines() if line.startswith("telesph:")]
-    return r.returncode, said, r.stderr
+    if cap or process:
+        r = subprocess.run([*CLI, *map(str, args)], capture_output=True, text=True, cwd=cwd,
+                           timeout=timeout, preexec_fn=_cap_memory if cap else None)
+        code, stderr = r.returncode, r.stderr
+    else:
+        code, stderr = _in_process([str(a) for a in args], cwd)
+    said = [line for line in stderr.splitlines() if line.startswith("telesph:")]
+    return code, said, stderr
 
 
-def refused(*args, key: str, cap=False, cwd=None) -> str:
+def refused(*args, key: str, cap=False, cwd=None, process=False) -> str:
     """Assert a refusal: exit 2, one line naming ``key``, no traceback; returns the line."""
-    code, said, err = telesph(*args, cap=cap, cwd=cwd)
+    code, said, err = telesph(*args, cap=cap, cwd=cwd, process=process)
     assert code == 2, err
     assert "Traceback" not in err, err
     assert len(said) == 1, err
@@ -74,7 +121,8 @@ def tiny_body(tmp_path):
 def test_binary_scene_file(tmp_path):
     path = tmp_path / "binary.toml"
     path.write_bytes(b"name = 1\n" + bytes(range(128, 256)))
-    line = refused("run", path, "--out", tmp_path / "o", key="SCENE")
+    # as a subprocess: the exit status and stderr of ``python -m telesph.cli`` itself
+    line = refused("run", path, "--out", tmp_path / "o", key="SCENE", process=True)
     assert "not a UTF-8 text file" in line
 
 
@@ -569,7 +617,8 @@ def _wait_for_lock(out: Path, proc: subprocess.Popen) -> None:
     assert proc.poll() is None, "the first run ended before the second started"
 
 
-@pytest.mark.parametrize("second", [(), ("--overwrite",), ("--resume",)])
+@pytest.mark.parametrize("second", [(), pytest.param(("--overwrite",), marks=pytest.mark.slow),
+                                    pytest.param(("--resume",), marks=pytest.mark.slow)])
 def test_a_second_writer_is_refused_and_the_first_finishes_untouched(busy_reference,
                                                                     tmp_path, second):
     scene, ref = busy_reference
