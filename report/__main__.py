@@ -1,7 +1,8 @@
 """``python -m report [all|docs|check] [--quick] [--out DIR]``.
 
 - ``all`` (default): regenerate every result at the current commit, then the documents:
-  ``python -m validation`` (every case), ``python -m validation.defaults``,
+  ``python -m validation`` (every case), ``python -m validation.quick_tolerances`` (the
+  quick mode's tolerances, from the full runs), ``python -m validation.defaults``,
   ``python -m validation.body_models``, ``python -m paper_figures all`` and
   ``python -m benchmarks all``, each in its own process, in that order; then ``docs``.
   With ``--quick`` (the tests' coarse versions) the results and documents go to ``--out``
@@ -37,7 +38,8 @@ def commands(quick: bool, out: Path | None) -> list[list[str]]:
     def to(sub: str) -> list[str]:
         return ["--out", str(out / sub)] if out else []
 
-    return [["-m", "validation", *q, *to("validation")],
+    derive = [] if quick else [["-m", "validation.quick_tolerances"]]  # from the full runs
+    return [["-m", "validation", *q, *to("validation")], *derive,
             ["-m", "validation.defaults", *q, *to("validation")],
             ["-m", "validation.body_models", *q, *to("validation")],
             ["-m", "paper_figures", "all", *q, *to("paper_figures")],

@@ -10,11 +10,13 @@ from __future__ import annotations
 from pathlib import Path
 
 from validation import miss_reason
+from validation import quick_tolerances as quick_rules
 from validation.__main__ import CASES
 
 from .common import DOCS, GENERATED, ROOT, fmt, load, provenance_line, rel, short, table
 
 OUT = ROOT / "validation" / "output"
+QUICK_PATH = quick_rules.PATH
 STUDIES = (("body_models.md", "the body-model study: which telescopic-body model is the "
             "default, and why"), ("defaults.md", "the fluid-defaults study: which fluid "
                                    "keys are the defaults, and why"))
@@ -72,8 +74,30 @@ def markdown(out: Path = OUT, docs: Path = DOCS) -> str:
             for text, metrics in why.items():
                 lines += [f"- {', '.join(metrics)}: {text}"]
             lines += [""]
+    lines += quick_tolerances(docs)
     lines += ["## Studies", ""] + [f"- [{f}]({f}): {what}." for f, what in STUDIES] + [""]
     return "\n".join(lines)
+
+
+def quick_tolerances(docs: Path = DOCS, path: Path = QUICK_PATH) -> list[str]:
+    """The section on the quick mode's tolerances, from ``path`` (none when it is absent)."""
+    if not path.exists():
+        return []
+    data = load(path)
+    lines = ["## Quick mode", "",
+             "The tests run `python -m validation --quick`. " + quick_rules.RULE + " The "
+             "tolerances come "
+             f"from [`{path.name}`]({rel(path, docs)}), which "
+             "`python -m validation.quick_tolerances` derives from the run directories of a "
+             "full run; its runs ran at "
+             + ", ".join(f"`{short(c)}`" for c in data["runs_commits"]) + ". Every other "
+             "check keeps its full tolerance in quick mode.", ""]
+    rows = [[metric, ", ".join(f"{s:g} m: {fmt(err)}" for s, err in e["series"]),
+             fmt(e["order"], 3), f"{fmt(e['full_tolerance'])} at {e['full_spacing']:g} m",
+             f"{fmt(e['quick_tolerance'])} at {e['quick_spacing']:g} m"]
+            for metric, e in data["checks"].items()]
+    return lines + table(["check", "full run, error by spacing", "order p", "full tolerance",
+                          "quick tolerance"], rows) + [""]
 
 
 def generate(out: Path = OUT, docs: Path = DOCS) -> str:

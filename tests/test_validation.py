@@ -20,10 +20,10 @@ ROOT = Path(__file__).resolve().parent.parent
 # in its case module's MISSES, which docs/validation.md carries. A listed check that starts
 # passing, or whose error |value - reference| grows by more than WORSE, fails the test;
 # every other check must pass. The quick mode holds every check to the full mode's
-# tolerance: the coarse runs miss where resolution or settling time is short.
+# tolerance, except those with a convergence series, whose tolerance is carried to the quick
+# spacing by the measured order (validation/quick_tolerances.py); the coarse runs miss where
+# resolution or settling time is short and no series says by how much.
 KNOWN_MISSES: dict[str, float] = {
-    "2D particles+tait+consistent: L2 pressure error": 0.05915,
-    "3D particles+tait+consistent: L2 pressure error": 0.06141,
     "(a) volume: fluid force / (rho0 g V)": 0.7963,
     "(a) 3D volume: fluid force / (rho0 g V)": 0.7125,
     "(c) volume, ldens off, body pressure off: sink threshold s": 0.0,
@@ -108,6 +108,22 @@ def test_validation_quick(tmp_path):
     assert vel[("rest_volume_hybrid", 0.95)] > 0 > vel[("rest_volume_hybrid", 0.75)]
 
 
+def test_a_run_of_some_cases_refuses_to_merge_another_commits_entries(tmp_path):
+    from validation.__main__ import main, other_commits
+
+    old = {"quick": False, "cases": {"a": {"commit": "x"}, "b": {"commit": "y"}}, "checks": []}
+    assert other_commits({"quick": False, "commit": "y"}, old, ["b"]) == {"a": "x"}
+    assert other_commits({"quick": False, "commit": "x"}, old, ["b"]) == {}
+    assert other_commits({"quick": True, "commit": "y"}, old, ["b"]) == {}  # never kept
+    (tmp_path / "summary.json").write_text(json.dumps(
+        {**old, "cases": {"hydrostatic": {"commit": "0" * 40}}}))
+    with pytest.raises(SystemExit) as stop:
+        main(["damped_spring", "--out", str(tmp_path)])
+    assert stop.value.code == 2
+    assert json.loads((tmp_path / "summary.json").read_text())["cases"] == {
+        "hydrostatic": {"commit": "0" * 40}}  # untouched
+
+
 def test_a_run_of_some_cases_keeps_the_others_latest_entries():
     from validation.__main__ import keep_others
 
@@ -121,6 +137,7 @@ def test_a_run_of_some_cases_keeps_the_others_latest_entries():
     assert quick["cases"] == {} and quick["checks"] == []
 
 
+@pytest.mark.slow
 def test_dam_break_quick_writes_the_front_as_csv(tmp_path):
     import csv
     import json
@@ -142,3 +159,40 @@ def test_dam_break_quick_writes_the_front_as_csv(tmp_path):
         # the front moves out, slower than the shallow-water (Ritter) bound Z = 1 + 2 T
         assert Z[-1] > 2.0 and all(z <= 1.0 + 2.0 * t + 0.1 for t, z in zip(T, Z, strict=True))
     assert guard(json.loads((tmp_path / "summary.json").read_text())["checks"]) == []
+
+
+def test_quick_tolerance_carries_the_full_one_by_the_measured_order(tmp_path):
+    from validation import quick_tolerances as qt
+
+    series = [[0.05, 0.04], [0.025, 0.01], [0.0125, 0.0025]]  # exactly second order
+    assert qt.order(series) == pytest.approx(2.0)
+    e = qt.derive({"series": series, "full_spacing": 0.0125, "quick_spacing": 0.1,
+                   "full_tolerance": 0.03})
+    assert e["quick_tolerance"] == pytest.approx(0.03 * 8.0**2)
+    with pytest.raises(ValueError, match="two spacings"):
+        qt.order([[0.05, 0.04]])
+    path = tmp_path / "q.json"
+    path.write_text(json.dumps({"checks": {"m": {"quick_tolerance": 0.5}}}))
+    assert qt.tolerance("m", 0.03, path) == 0.5
+    assert qt.tolerance("other", 0.03, path) == 0.03  # no series: the full tolerance
+    assert qt.tolerance("m", 0.03, tmp_path / "missing.json") == 0.03
+
+
+def test_committed_quick_tolerances_follow_from_their_series_and_the_full_run():
+    """Each committed quick tolerance is what the rule gives for its committed series, and
+    the series' finest point is the committed full check's value when both come from one
+    commit (the convergence run is the full validation run)."""
+    from validation import quick_tolerances as qt
+
+    data = json.loads(qt.PATH.read_text())
+    summary = json.loads((ROOT / "validation" / "output" / "summary.json").read_text())
+    assert data["checks"], "no check has a quick tolerance"
+    for metric, e in data["checks"].items():
+        again = qt.derive({k: e[k] for k in ("series", "full_spacing", "quick_spacing",
+                                             "full_tolerance")})
+        assert again["order"] == e["order"] and again["quick_tolerance"] == e["quick_tolerance"]
+        assert e["quick_tolerance"] >= e["full_tolerance"] > 0
+        full = [c for c in summary["checks"] if c["metric"] == metric]
+        assert len(full) == 1 and full[0]["tolerance"] == e["full_tolerance"], metric
+        if summary["cases"][e["case"]]["commit"] in data["runs_commits"]:
+            assert dict(map(tuple, e["series"]))[e["full_spacing"]] == full[0]["value"]

@@ -1,9 +1,10 @@
-"""``python -m validation [CASE ...] [--quick] [--out DIR]``.
+"""``python -m validation [CASE ...] [--quick] [--out DIR] [--merge]``.
 
 Runs the cases (default: all), writes ``DIR/CASE.png`` and ``DIR/CASE.json``
 per case and ``DIR/summary.json``; a run of some cases keeps the other
 cases' latest entries in ``summary.json`` (each case records its commit and
-date). Prints this run's checks and exits 1 when one of them failed.
+date), and refuses to when they come from another commit unless ``--merge``
+is given. Prints this run's checks and exits 1 when one of them failed.
 
 Every simulation of a case is a run of its ``scene(quick, ...)`` through
 ``telesph.runner.Run`` into a run directory ``DIR/runs/CASE/NAME``
@@ -42,6 +43,15 @@ def _jsonable(obj):
     return obj
 
 
+def other_commits(summary: dict, old: dict, names: list[str]) -> dict[str, str]:
+    """The cases of ``old`` not in ``names`` (same mode) whose commit differs from
+    ``summary``'s: what keeping them would merge from another commit, case -> commit."""
+    if old.get("quick") != summary["quick"]:
+        return {}
+    return {k: v.get("commit") for k, v in old["cases"].items()
+            if k not in names and v.get("commit") != summary["commit"]}
+
+
 def keep_others(summary: dict, old: dict, names: list[str]) -> None:
     """Copy into ``summary`` the entries of ``old`` for cases not in ``names`` (same mode)."""
     if old.get("quick") != summary["quick"]:
@@ -55,6 +65,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("cases", nargs="*", help=f"cases (default: all): {', '.join(CASES)}")
     parser.add_argument("--quick", action="store_true", help="coarse versions, for the tests")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    parser.add_argument("--merge", action="store_true",
+                        help="keep the other cases' entries of DIR/summary.json even when they "
+                        "come from another commit (the report then shows each case's commit)")
     args = parser.parse_args(argv)
     names = args.cases or list(CASES)
     unknown = [n for n in names if n not in CASES]
@@ -64,7 +77,14 @@ def main(argv: list[str] | None = None) -> int:
     summary = {**provenance_block(), "quick": args.quick, "cases": {}, "checks": []}
     previous = args.out / "summary.json"
     if previous.exists():
-        keep_others(summary, json.loads(previous.read_text()), names)
+        old = json.loads(previous.read_text())
+        stale = other_commits(summary, old, names)
+        if stale and not args.merge:
+            parser.error(f"{previous}: cases {', '.join(sorted(stale))} come from another "
+                         f"commit ({', '.join(sorted({str(c)[:12] for c in stale.values()}))}) "
+                         f"than this run ({str(summary['commit'])[:12]}); run every case, "
+                         "or pass --merge to keep them beside this run's")
+        keep_others(summary, old, names)
     for name in names:
         case = CASES[name]
         with Timer() as clock:

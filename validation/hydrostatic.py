@@ -40,6 +40,7 @@ from telesph import Scene, scenes
 from telesph.provenance import relative_to_repo
 
 from .common import at_most
+from .quick_tolerances import tolerance as quick_tolerance
 from .runs import by_id, frames, run_all, run_info, scene_of, steps_table, with_sets
 
 NAME = "hydrostatic"
@@ -63,6 +64,8 @@ OTHER_RATIO = {2: 2.0, 3: 2.0}
 # the settled packing's scatter). In 2D, at h = 2.5 l, it lowers the error from 6.5 / 2.2 /
 # 0.65 % to 2.5 / 1.3 / 0.57 % at 0.05 / 0.025 / 0.0125 m.
 WALL_PRESSURE = "extrapolated"
+L2_TOLERANCE = 0.03  # the full check's bound on the L2 pressure error
+QUICK_SPACING = 0.1  # m, the quick mode's spacing (2D and 3D)
 # Tank width per dimension (m): 3D at 0.025 m in a 1 m tank would be 64k particles.
 WIDTH = {2: 1.0, 3: 0.5}
 # The measured pressure is the mean over the frames of the last WINDOW (s) of a run, written
@@ -83,15 +86,10 @@ def surface_height(x: np.ndarray, spacing: float) -> float:
 
 
 
-# Why a check misses (metric prefix -> reason), carried into docs/validation.md; the
-# numbers behind it are the case's own runs at its other spacings (the check's note).
-MISSES = {
-    "2D particles+tait+consistent: L2 pressure error": "the quick mode's spacing (0.1 m, "
-    "10 particles over the column) is the coarsest; the error falls with the spacing, and "
-    "the full case checks the finest of its three (the coarser ones in the check's note).",
-    "3D particles+tait+consistent: L2 pressure error": "as in 2D: the quick mode's spacing "
-    "is the coarsest, and the error falls with it (the full case checks the finer of two).",
-}
+# Why a check misses (metric prefix -> reason), carried into docs/validation.md. None misses
+# today: the quick mode holds the L2 error to the full tolerance carried to its spacing by
+# the measured order (validation/quick_tolerances.py).
+MISSES: dict[str, str] = {}
 
 
 def scene(quick: bool, dim: int = 2, walls: str = TARGET[0], eos: str = TARGET[1],
@@ -107,7 +105,7 @@ def scene(quick: bool, dim: int = 2, walls: str = TARGET[0], eos: str = TARGET[1
     pressure is their mean over the last :data:`WINDOW`. ``sets``: more scene keys
     (``{"solver.cfl": 0.3}``), as ``--set`` gives them.
     """
-    spacing = spacing or (0.1 if quick else 0.05)
+    spacing = spacing or (QUICK_SPACING if quick else 0.05)
     t_end = t_end or ((1.5 if dim == 2 else 1.0) if quick else 3.0)
     sc = scenes.hydrostatic(dim=dim, spacing=spacing, width=WIDTH[dim] if width is None
                             else width, walls=walls, kernel=kernel,
@@ -169,7 +167,7 @@ def runs(quick: bool) -> list[tuple[str, dict]]:
     """(run directory name, ``scene()`` keywords) of every run of the case, in order: every
     combination in 2D (two in --quick), the paper's preset, the target by spacing in 2D and
     3D, the target at the other support radius."""
-    spacing2, spacing3 = (0.1, 0.1) if quick else (0.05, 0.05)
+    spacing2, spacing3 = (QUICK_SPACING,) * 2 if quick else (0.05, 0.05)
     # the target again, finer (the finest is the checked run)
     finer = {2: [] if quick else [0.025, 0.0125], 3: [] if quick else [0.025]}
     out = []
@@ -201,19 +199,36 @@ def run(out, quick: bool) -> tuple[list, dict]:
     return run_all(sys.modules[__name__], out, quick)
 
 
+def _is_target(q: dict) -> bool:
+    """Whether a measured run is the checked configuration (at any spacing or support)."""
+    return ((q["walls"], q["eos"], q["form"]) == TARGET and q["kernel"] == "cubic_spline"
+            and q["wall_pressure"] == WALL_PRESSURE)
+
+
+def convergence(measured: list[dict]) -> dict:
+    """The L2 pressure error of the target by spacing, per dimension, from the full runs'
+    measurements (:func:`measure_run`): the series that carry the full tolerance to the
+    quick spacing (:mod:`validation.quick_tolerances`)."""
+    out = {}
+    for dim in (2, 3):
+        series = sorted([q["spacing"], q["l2_error"]] for q in measured
+                        if q["dim"] == dim and _is_target(q) and q["ratio"] == RATIO[dim])
+        out[f"{dim}D particles+tait+consistent: L2 pressure error"] = {
+            "series": series, "full_spacing": series[0][0], "quick_spacing": QUICK_SPACING,
+            "full_tolerance": L2_TOLERANCE}
+    return out
+
+
 def measure(run_dir: Path, quick: bool) -> tuple[list, dict]:
     """The checks on the target and the series to plot, from the case's folder of run
     directories (one per entry of :func:`runs`, each read by :func:`measure_run`)."""
-    spacing2, spacing3 = (0.1, 0.1) if quick else (0.05, 0.05)
+    spacing2, spacing3 = (QUICK_SPACING,) * 2 if quick else (0.05, 0.05)
     finer = {2: [] if quick else [0.025, 0.0125], 3: [] if quick else [0.025]}
     runs_ = [measure_run(Path(run_dir) / name) for name, _ in runs(quick)]
     checks = []
     checked = {2: min(finer[2] + [spacing2]), 3: min(finer[3] + [spacing3])}
 
-    def is_target(q):
-        return ((q["walls"], q["eos"], q["form"]) == TARGET and q["kernel"] == "cubic_spline"
-                and q["wall_pressure"] == WALL_PRESSURE)
-
+    is_target = _is_target
     for r in runs_:
         if is_target(r) and r["ratio"] == RATIO[r["dim"]] and r["spacing"] == checked[r["dim"]]:
             params = {k: r[k] for k in ("dim", "spacing", "ratio", "width", "wall_pressure",
@@ -224,15 +239,20 @@ def measure(run_dir: Path, quick: bool) -> tuple[list, dict]:
                                  if q["dim"] == dim and is_target(q) and q["ratio"] == ratio)
             ratio, other = RATIO[r["dim"]], OTHER_RATIO[r["dim"]]
             compare = trend(other)
-            checks.append(at_most(NAME, f"{r['dim']}D particles+tait+consistent: L2 pressure "
-                                  "error", r["l2_error"], 0.03, params=params,
+            metric = f"{r['dim']}D particles+tait+consistent: L2 pressure error"
+            tol = quick_tolerance(metric, L2_TOLERANCE) if quick else L2_TOLERANCE
+            scaled = (f"; quick tolerance {tol:.4g}: {L2_TOLERANCE:g} carried from the full "
+                      "run's finest spacing by its order of convergence "
+                      "(validation/quick_tolerances.py)" if tol != L2_TOLERANCE else "")
+            checks.append(at_most(NAME, metric, r["l2_error"], tol, params=params,
                                   note=f"per particle, time-averaged over {r['samples']} "
                                   f"frames, cubic spline at h = "
                                   f"{ratio:g} l, {r['wall_pressure']} wall pressure, "
                                   f"{r['width']:g} m tank; by spacing: {trend(ratio)}"
                                   + (f" (at h = {other:g} l: {compare})" if compare else "")
                                   + f"; away from the walls: {r['l2_error_interior']:.4f}; "
-                                  f"fitted dp/dz = {r['slope_over_rho0_g']:.4f} rho0 g"))
+                                  f"fitted dp/dz = {r['slope_over_rho0_g']:.4f} rho0 g"
+                                  + scaled))
             checks.append(at_most(NAME, f"{r['dim']}D particles+tait+consistent: KE / (m g H)",
                                   r["ke_over_mgH"], 1e-4, params=params))
     return checks, {"runs": runs_, "particles": sum(r["particles"] for r in runs_)}
