@@ -196,3 +196,33 @@ def test_committed_quick_tolerances_follow_from_their_series_and_the_full_run():
         assert len(full) == 1 and full[0]["tolerance"] == e["full_tolerance"], metric
         if summary["cases"][e["case"]]["commit"] in data["runs_commits"]:
             assert dict(map(tuple, e["series"]))[e["full_spacing"]] == full[0]["value"]
+
+
+def test_resume_keeps_this_commits_finished_runs_and_reruns_any_other(tmp_path, monkeypatch):
+    """python -m validation --resume: a run directory finished at this commit, for the same
+    case parameters, is kept as it is; one from another commit, or with other parameters,
+    runs again. (The commit is pinned here: a checkout being edited is dirty.)"""
+    from telesph import provenance
+    from validation import damped_spring, runs
+
+    commit = {"now": "a" * 40}
+    monkeypatch.setattr(provenance, "git_commit", lambda *a, **k: commit["now"])
+    monkeypatch.setattr(runs, "git_commit", lambda *a, **k: commit["now"])
+    sc = damped_spring.scene(True, zeta=0.1, periods=1, steps_per_period=50, frame_steps=10)
+    out = tmp_path / "run"
+    first = runs.execute(sc, out, case="x", params={"p": 1})
+    assert first.status == "completed" and not first.info.get("already_done")
+    try:
+        runs.set_resume(True)
+        assert runs.resumable(out, {"case": "x", "params": {"p": 1}})
+        again = runs.execute(sc, out, case="x", params={"p": 1})
+        assert again.info.get("already_done") and again.steps == first.steps
+        assert not runs.resumable(out, {"case": "x", "params": {"p": 2}})
+        commit["now"] = "b" * 40  # another commit: the run is made again
+        assert not runs.resumable(out, {"case": "x", "params": {"p": 1}})
+        third = runs.execute(sc, out, case="x", params={"p": 1})
+        assert not third.info.get("already_done")
+        assert runs.run_info(out)["commit"] == "b" * 40
+    finally:
+        runs.set_resume(False)
+    assert not runs.resumable(out, {"case": "x", "params": {"p": 1}})  # off by default

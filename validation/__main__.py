@@ -1,10 +1,13 @@
-"""``python -m validation [CASE ...] [--quick] [--out DIR] [--merge]``.
+"""``python -m validation [CASE ...] [--quick] [--out DIR] [--resume] [--merge]``.
 
 Runs the cases (default: all), writes ``DIR/CASE.png`` and ``DIR/CASE.json``
 per case and ``DIR/summary.json``; a run of some cases keeps the other
 cases' latest entries in ``summary.json`` (each case records its commit and
 date), and refuses to when they come from another commit unless ``--merge``
-is given. Prints this run's checks and exits 1 when one of them failed.
+is given. ``--resume`` continues a stopped run of the same commit: every run directory
+it finished is kept and the one it was in continues from its last checkpoint, so a full
+run longer than a sitting still comes from one commit. Prints this run's checks and exits
+1 when one of them failed.
 
 Every simulation of a case is a run of its ``scene(quick, ...)`` through
 ``telesph.runner.Run`` into a run directory ``DIR/runs/CASE/NAME``
@@ -25,6 +28,7 @@ import numpy as np
 
 from . import archimedes, dam_break, damped_spring, hydrostatic, penetration
 from .common import Timer, provenance_block, write_json
+from .runs import set_resume
 
 CASES = {"hydrostatic": hydrostatic, "archimedes": archimedes, "penetration": penetration,
          "damped_spring": damped_spring, "dam_break": dam_break}
@@ -65,6 +69,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("cases", nargs="*", help=f"cases (default: all): {', '.join(CASES)}")
     parser.add_argument("--quick", action="store_true", help="coarse versions, for the tests")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    parser.add_argument("--resume", action="store_true",
+                        help="continue what a stopped run of this commit left in DIR/runs: "
+                        "finished runs are kept, a stopped one continues from its last "
+                        "checkpoint (bitwise as if never stopped), the rest run")
     parser.add_argument("--merge", action="store_true",
                         help="keep the other cases' entries of DIR/summary.json even when they "
                         "come from another commit (the report then shows each case's commit)")
@@ -74,6 +82,7 @@ def main(argv: list[str] | None = None) -> int:
     if unknown:
         parser.error(f"unknown case {unknown[0]!r}: allowed {', '.join(CASES)}")
     args.out.mkdir(parents=True, exist_ok=True)
+    set_resume(args.resume)
     summary = {**provenance_block(), "quick": args.quick, "cases": {}, "checks": []}
     previous = args.out / "summary.json"
     if previous.exists():

@@ -16,12 +16,36 @@ from pathlib import Path
 import numpy as np
 
 from telesph import Scene, scenefile
+from telesph.provenance import git_commit
 from telesph.rundir import Frame, diagnostics, frame_times, frames, run_info
 from telesph.runner import Run, RunResult
+from telesph.scenefile import SceneError
 
 __all__ = ["Frame", "diagnostics", "run_info", "with_sets", "set_items", "execute", "frames",
            "frame_times", "particle_count", "run_all", "scene_of", "params_of", "steps_table",
-           "by_id"]
+           "by_id", "set_resume"]
+
+_RESUME = {"on": False}
+
+
+def set_resume(on: bool) -> None:
+    """Let :func:`execute` continue the run directories an earlier, stopped run of this
+    commit left (``python -m validation --resume``) instead of replacing them."""
+    _RESUME["on"] = bool(on)
+
+
+def resumable(out: Path, validation: dict) -> bool:
+    """Whether ``out`` holds a run that :func:`execute` may continue: resuming is on, the
+    checkout is clean, and the run was made at this commit for the same case parameters
+    (its scene is compared when it resumes)."""
+    out = Path(out)
+    if not _RESUME["on"] or not (out / "run.json").exists():
+        return False
+    commit = git_commit(Path(__file__).resolve().parent)
+    if commit is None or commit.endswith("-dirty"):
+        return False
+    info = run_info(out)
+    return info.get("commit") == commit and info.get("validation") == validation
 
 
 def toml_value(value) -> str:
@@ -64,7 +88,8 @@ def execute(scene: Scene, out: Path, *, case: str, params: dict | None = None,
             prepare: Callable | None = None, steps: int | None = None,
             info: dict | None = None, require: bool = True,
             after: Callable | None = None) -> RunResult:
-    """Run ``scene`` into the run directory ``out`` (replaced) through :class:`Run`.
+    """Run ``scene`` into the run directory ``out`` (replaced, or continued when
+    :func:`resumable`) through :class:`Run`.
 
     ``params`` (the keyword arguments the case's ``scene()`` took) and ``info`` go into
     run.json under ``validation``, so ``measure`` reads them back from the directory.
@@ -76,8 +101,15 @@ def execute(scene: Scene, out: Path, *, case: str, params: dict | None = None,
     and the run did not complete.
     """
     extra = {"validation": {"case": case, "params": dict(params or {}), **(info or {})}}
-    run = Run(scene, Path(out), source=f"validation.{case}", steps=steps, overwrite=True,
-              quiet=True, extra_info=extra)
+    kw = {"source": f"validation.{case}", "steps": steps, "quiet": True, "extra_info": extra}
+    run = None
+    if prepare is None and after is None and steps is None and resumable(out, extra["validation"]):
+        try:  # a finished run is kept as it is; a stopped one continues from its checkpoint
+            run = Run(scene, Path(out), resume=True, **kw)
+        except SceneError:  # another scene, or no good checkpoint: run it again
+            run = None
+    if run is None:
+        run = Run(scene, Path(out), overwrite=True, **kw)
     if prepare is not None:
         try:
             prepare(run.sim)
