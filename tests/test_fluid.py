@@ -144,7 +144,8 @@ def test_settled_column_pressure_gradient_is_rho_g_with_consistent_force(walls):
     assert slope == pytest.approx(1.0, abs=0.05)
 
 
-@pytest.mark.parametrize("kernel,ratio", [("cubic_spline", 2.0), ("muller", 1.5)])
+@pytest.mark.parametrize("kernel,ratio", [("cubic_spline", 2.0),
+                                          pytest.param("muller", 1.5, marks=pytest.mark.slow)])
 def test_paper_pressure_force_needs_twice_the_pressure(kernel, ratio):
     """docs/method.md 2: the paper's (5) gives half the gradient, so the column settles at ~2x."""
     paper = settled_slope(kernel, ratio, "paper", "clamp")

@@ -452,7 +452,8 @@ def _damage(path: Path, how: str) -> None:
         path.write_bytes(bytes(data))
 
 
-@pytest.mark.parametrize("how", ["half", "empty", "flip"])
+@pytest.mark.parametrize("how", [pytest.param("half", marks=pytest.mark.slow),
+                                 pytest.param("empty", marks=pytest.mark.slow), "flip"])
 def test_resume_skips_a_damaged_checkpoint(reference, tmp_path, how):
     scene, ref = reference
     out = tmp_path / "damaged"
@@ -617,8 +618,8 @@ def _wait_for_lock(out: Path, proc: subprocess.Popen) -> None:
     assert proc.poll() is None, "the first run ended before the second started"
 
 
-@pytest.mark.parametrize("second", [(), pytest.param(("--overwrite",), marks=pytest.mark.slow),
-                                    pytest.param(("--resume",), marks=pytest.mark.slow)])
+@pytest.mark.slow  # the stale lock's test keeps the lock in the 'not slow' loop
+@pytest.mark.parametrize("second", [(), ("--overwrite",), ("--resume",)])
 def test_a_second_writer_is_refused_and_the_first_finishes_untouched(busy_reference,
                                                                     tmp_path, second):
     scene, ref = busy_reference

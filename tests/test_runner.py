@@ -112,8 +112,8 @@ def start_and_stop(cli, out, sig, after_checkpoints=2):
     return proc.wait()
 
 
-@pytest.mark.parametrize("sig", [signal.SIGKILL,
-                                 pytest.param(signal.SIGINT, marks=pytest.mark.slow)])
+@pytest.mark.slow  # test_reliability's SIGTERM resume keeps a bitwise resume in the loop
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT])
 def test_stopped_run_resumes_bitwise_identical(tiny, tmp_path, sig):
     sets = ["--set", "solver.t_end=1.0", "--set", "output.checkpoint_every=100",
             "--set", "solver.threads=1"]

@@ -185,6 +185,7 @@ def test_rerun_skips_finished_variants(swept, tiny_file):
         assert (swept.out / name / "run.json").stat().st_mtime_ns == stamp
 
 
+@pytest.mark.slow
 def test_extending_t_end_resumes_from_checkpoints_bitwise(tiny_file, tmp_path):
     grid = {"material.viscosity": [0.1]}
     short = run_sweep(str(tiny_file), grid, tmp_path / "a", sets=("solver.t_end=0.05",),
@@ -203,6 +204,7 @@ def test_extending_t_end_resumes_from_checkpoints_bitwise(tiny_file, tmp_path):
     assert same(untimed(longer.rows), untimed(fresh.rows))
 
 
+@pytest.mark.slow
 def test_a_failing_variant_is_a_row_and_is_rerun_next_time(tiny_file, tmp_path):
     grid = {"material.viscosity": [0.0, 0.1]}
     kw = dict(sets=("solver.t_end=0.01",), workers=1, threads=1, progress=False)
@@ -218,6 +220,7 @@ def test_a_failing_variant_is_a_row_and_is_rerun_next_time(tiny_file, tmp_path):
         run_sweep(str(tiny_file), grid, tmp_path / "c", metrics={"x": lambda r: {}}, **kw)
 
 
+@pytest.mark.slow
 def test_a_directory_of_another_scene_is_refused(tiny_file, tmp_path):
     grid = {"material.viscosity": [0.1]}
     run_sweep(str(tiny_file), grid, tmp_path, sets=("solver.t_end=0.01",), workers=1,
@@ -259,6 +262,7 @@ def test_cli_sweep_and_its_refusal(tiny_file, tmp_path):
     assert "solver.cfl" in header and "wall_s" in header and "leaked_peak" not in header
 
 
+@pytest.mark.slow  # the optional dask extra
 def test_dask_gives_the_same_table_as_the_local_pool(swept, tiny_file, tmp_path):
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
