@@ -1,4 +1,4 @@
-"""``python -m report [all|docs|check] [--quick] [--out DIR]``.
+"""``python -m report [all|docs|check] [--quick] [--out DIR] [--resume]``.
 
 - ``all`` (default): regenerate every result at the current commit, then the documents:
   ``python -m validation`` (every case), ``python -m validation.quick_tolerances`` (the
@@ -31,15 +31,17 @@ SOURCES = {"validation.md": "validation", "paper_figures.md": "paper_figures",
            "performance.md": "benchmarks"}  # a --quick run's subfolders of --out
 
 
-def commands(quick: bool, out: Path | None) -> list[list[str]]:
-    """The command lines that regenerate every result, in order."""
+def commands(quick: bool, out: Path | None, resume: bool = False) -> list[list[str]]:
+    """The command lines that regenerate every result, in order (``resume``: the
+    validation continues a stopped run of this commit, ``python -m validation --resume``)."""
     q = ["--quick"] if quick else []
 
     def to(sub: str) -> list[str]:
         return ["--out", str(out / sub)] if out else []
 
     derive = [] if quick else [["-m", "validation.quick_tolerances"]]  # from the full runs
-    return [["-m", "validation", *q, *to("validation")], *derive,
+    again = ["--resume"] if resume else []
+    return [["-m", "validation", *q, *again, *to("validation")], *derive,
             ["-m", "validation.defaults", *q, *to("validation")],
             ["-m", "validation.body_models", *q, *to("validation")],
             ["-m", "paper_figures", "all", *q, *to("paper_figures")],
@@ -82,6 +84,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("what", nargs="?", default="all", choices=("all", "docs", "check"))
     parser.add_argument("--quick", action="store_true", help="coarse results into --out")
     parser.add_argument("--out", type=Path, default=None, help="results folder of --quick")
+    parser.add_argument("--resume", action="store_true", help="all: the validation keeps "
+                        "what a stopped run of this commit finished (python -m validation "
+                        "--resume); the other packages run again")
     args = parser.parse_args(argv)
     if args.what == "check":
         bad = stale()
@@ -95,7 +100,7 @@ def main(argv: list[str] | None = None) -> int:
             out = Path(tempfile.mkdtemp(prefix="telesph-report-"))
         if out is not None and not args.quick:
             parser.error("--out is for --quick; the full results go where they are committed")
-        for cmd in commands(args.quick, out):
+        for cmd in commands(args.quick, out, args.resume):
             print("==", "python", " ".join(cmd), flush=True)
             rc = subprocess.call([sys.executable, *cmd], cwd=ROOT)
             if rc not in (0, 1):  # 1: a check missed, which the documents show
