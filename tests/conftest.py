@@ -1,6 +1,15 @@
 """Tiny scenes shared by the tests (kept small: the tests share compiled kernels)."""
 
-import numpy as np
+import os
+
+# Under pytest-xdist (the quick loop: python -m pytest -m "not slow" -n 2) each worker has a
+# core of its own, so each runs numba on one thread: two threads per worker on 2 cores made
+# the loop 1.5x slower (148 s against 99 s in one side-by-side run). The full suite runs in
+# one process with every thread, so the threaded kernels are tested there.
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
 import pytest
 
 from telesph import Domain, FluidBlock, Material, Scene, Solver, Walls
