@@ -33,7 +33,7 @@ SOURCES = {"validation.md": "validation", "paper_figures.md": "paper_figures",
 
 def commands(quick: bool, out: Path | None, resume: bool = False) -> list[list[str]]:
     """The command lines that regenerate every result, in order (``resume``: the
-    validation continues a stopped run of this commit, ``python -m validation --resume``)."""
+    validation and its two studies continue a stopped run of this commit, ``--resume``)."""
     q = ["--quick"] if quick else []
 
     def to(sub: str) -> list[str]:
@@ -42,8 +42,8 @@ def commands(quick: bool, out: Path | None, resume: bool = False) -> list[list[s
     derive = [] if quick else [["-m", "validation.quick_tolerances"]]  # from the full runs
     again = ["--resume"] if resume else []
     return [["-m", "validation", *q, *again, *to("validation")], *derive,
-            ["-m", "validation.defaults", *q, *to("validation")],
-            ["-m", "validation.body_models", *q, *to("validation")],
+            ["-m", "validation.defaults", *q, *again, *to("validation")],
+            ["-m", "validation.body_models", *q, *again, *to("validation")],
             ["-m", "paper_figures", "all", *q, *to("paper_figures")],
             ["-m", "benchmarks", "all", *q, *to("benchmarks")]]
 
@@ -84,9 +84,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("what", nargs="?", default="all", choices=("all", "docs", "check"))
     parser.add_argument("--quick", action="store_true", help="coarse results into --out")
     parser.add_argument("--out", type=Path, default=None, help="results folder of --quick")
-    parser.add_argument("--resume", action="store_true", help="all: the validation keeps "
-                        "what a stopped run of this commit finished (python -m validation "
-                        "--resume); the other packages run again")
+    parser.add_argument("--resume", action="store_true", help="all: the validation and its "
+                        "two studies keep what a stopped run of this commit finished "
+                        "(python -m validation --resume); paper figures and benchmarks run "
+                        "again")
     args = parser.parse_args(argv)
     if args.what == "check":
         bad = stale()

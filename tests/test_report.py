@@ -48,7 +48,8 @@ def test_regenerate_commands_cover_every_package():
     full = [c[1] for c in report.commands(False, None)]  # the quick tolerances follow the
     assert full.index("validation.quick_tolerances") == full.index("validation") + 1  # runs
     again = report.commands(False, None, resume=True)
-    assert [c for c in again if "--resume" in c] == [["-m", "validation", "--resume"]]
+    assert [c[1] for c in again if "--resume" in c] == [
+        "validation", "validation.defaults", "validation.body_models"]
 
 
 def test_readme_is_a_manual_without_typed_results():

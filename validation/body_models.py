@@ -69,7 +69,7 @@ from telesph.scene import SceneError
 
 from . import archimedes, penetration
 from .common import provenance_block, write_json
-from .runs import execute, run_info, set_items, with_sets
+from .runs import execute, run_info, set_items, set_resume, with_sets
 
 NAME = "body_models"
 DEFAULT_OUT = Path(__file__).resolve().parent / "output"
@@ -717,6 +717,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--problems", nargs="*", default=list(PROBLEMS), help="problems to run")
     parser.add_argument("--reuse", action="store_true", help="measure run directories already "
                         "there (completed or diverged) instead of running them again")
+    parser.add_argument("--resume", action="store_true", help="continue what a stopped run "
+                        "of this commit left in OUT/runs (python -m validation --resume)")
     parser.add_argument("--assemble", action="store_true", help="run nothing: build the "
                         "results from the models' files in OUT/body_models_parts (written "
                         "by runs of --models in separate processes)")
@@ -737,6 +739,7 @@ def main(argv: list[str] | None = None) -> int:
     if bad:
         parser.error(f"unknown {bad}; models: {', '.join(MODELS)}; problems: "
                      f"{', '.join(PROBLEMS)}")
+    set_resume(args.resume)
     parts = args.out / f"{stem}_parts"
     parts.mkdir(parents=True, exist_ok=True)
     prov = provenance_block()

@@ -46,7 +46,7 @@ from telesph import profiles, scenefile
 from . import archimedes, hydrostatic
 from .common import provenance_block, write_json
 from .dam_break import T_MAX, experiment
-from .runs import diagnostics, execute, frames, run_info, set_items, with_sets
+from .runs import diagnostics, execute, frames, run_info, set_items, set_resume, with_sets
 
 NAME = "defaults"
 DEFAULT_OUT = Path(__file__).resolve().parent / "output"
@@ -332,6 +332,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
     parser.add_argument("--sets", nargs="*", default=list(SETS), help="sets to run")
     parser.add_argument("--no-3d", action="store_true", help="skip the 3D dam break")
+    parser.add_argument("--resume", action="store_true", help="continue what a stopped run "
+                        "of this commit left in OUT/runs (python -m validation --resume)")
     parser.add_argument("--render", action="store_true", help="run nothing: write the table, "
                         "plot and docs page again from OUT/defaults.json")
     args = parser.parse_args(argv)
@@ -345,6 +347,7 @@ def main(argv: list[str] | None = None) -> int:
     if unknown:
         parser.error(f"unknown set(s) {unknown}; allowed: {', '.join(SETS)}")
     args.out.mkdir(parents=True, exist_ok=True)
+    set_resume(args.resume)
     prov = provenance_block()  # the commit and tree the runs start from
     results = {name: run_set(name, args.out, args.quick) for name in args.sets}
     chosen = choose(results)
