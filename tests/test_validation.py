@@ -226,3 +226,43 @@ def test_resume_keeps_this_commits_finished_runs_and_reruns_any_other(tmp_path, 
     finally:
         runs.set_resume(False)
     assert not runs.resumable(out, {"case": "x", "params": {"p": 1}})  # off by default
+
+
+@pytest.mark.slow
+def test_sigterm_stops_the_case_and_resume_finishes_it_from_the_checkpoint(tmp_path):
+    """SIGTERM during a case stops the whole command (exit 143, one line, no traceback), its
+    run checkpointed; --resume finishes with the runs it had kept as they were."""
+    import signal
+    import time
+
+    from telesph.provenance import git_commit
+
+    if (git_commit(ROOT) or "-dirty").endswith("-dirty"):
+        pytest.skip("--resume continues only runs of a clean checkout's commit")
+    cmd = [sys.executable, "-m", "validation", "hydrostatic", "--quick", "--out", str(tmp_path)]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True)
+    runs = tmp_path / "runs" / "hydrostatic"
+    deadline = time.time() + 300
+    while time.time() < deadline and proc.poll() is None:  # the second run is under way
+        infos = [json.loads(p.read_text()) for p in runs.glob("*/run.json")]
+        if sum(i["status"] == "completed" for i in infos) >= 1 and any(
+                i["status"] == "running" and i["steps"] > 0 for i in infos):
+            break
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 143, err[-2000:]
+    assert "Traceback" not in err and "--resume continues" in err
+    done = {p.parent.name: p.stat().st_mtime_ns for p in runs.glob("*/run.json")
+            if json.loads(p.read_text())["status"] == "completed"}
+    stopped = [p.parent.name for p in runs.glob("*/run.json")
+               if json.loads(p.read_text())["status"] == "interrupted"]
+    assert done and len(stopped) == 1
+    r = subprocess.run([*cmd, "--resume"], cwd=ROOT, capture_output=True, text=True,
+                       timeout=900)
+    assert r.returncode in (0, 1), r.stderr[-2000:]
+    for name, stamp in done.items():  # kept as they were
+        assert (runs / name / "run.json").stat().st_mtime_ns == stamp
+    info = json.loads((runs / stopped[0] / "run.json").read_text())
+    assert info["status"] == "completed" and info["resumed_from_step"] > 0

@@ -10,6 +10,7 @@ run's frames show when they are opened in ParaView.
 from __future__ import annotations
 
 import numbers
+import sys
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
@@ -98,7 +99,7 @@ def execute(scene: Scene, out: Path, *, case: str, params: dict | None = None,
     it set belongs in ``info``. ``steps`` ends the run after that many steps. ``after(sim)``
     is called with the run's simulation as it ended, for what a run directory does not
     record (the time-step limits of its last step). Raises RuntimeError when ``require``
-    and the run did not complete.
+    and the run did not complete; exits (130 or 143) when a signal stopped it.
     """
     extra = {"validation": {"case": case, "params": dict(params or {}), **(info or {})}}
     kw = {"source": f"validation.{case}", "steps": steps, "quiet": True, "extra_info": extra}
@@ -117,6 +118,10 @@ def execute(scene: Scene, out: Path, *, case: str, params: dict | None = None,
             run.lock.release()
             raise
     result = run.execute()
+    if result.status == "interrupted":  # SIGINT / SIGTERM stop the whole case, not one run
+        print(f"validation.{case}: {result.error}, checkpointed in {out}; --resume continues "
+              "from there", file=sys.stderr)
+        raise SystemExit(result.info.get("exit_status", 130))
     if after is not None:
         after(run.sim)
     if require and result.status != "completed":
