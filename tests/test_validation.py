@@ -244,12 +244,22 @@ def test_sigterm_stops_the_case_and_resume_finishes_it_from_the_checkpoint(tmp_p
                             text=True)
     runs = tmp_path / "runs" / "hydrostatic"
     deadline = time.time() + 300
-    while time.time() < deadline and proc.poll() is None:  # the second run is under way
-        infos = [json.loads(p.read_text()) for p in runs.glob("*/run.json")]
-        if sum(i["status"] == "completed" for i in infos) >= 1 and any(
-                i["status"] == "running" and i["steps"] > 0 for i in infos):
-            break
-        time.sleep(0.2)
+    def stepping(run_dir: Path) -> bool:  # running, and past its first few diagnostics rows
+        info = json.loads((run_dir / "run.json").read_text())
+        rows = (run_dir / "diagnostics.csv").read_text().count("\n")
+        return info["status"] == "running" and rows >= 3
+
+    while time.time() < deadline and proc.poll() is None:  # a later run is under way
+        try:
+            dirs = [p.parent for p in runs.glob("*/run.json")]
+            done = sum(json.loads((d / "run.json").read_text())["status"] == "completed"
+                       for d in dirs)
+            if done >= 1 and any(stepping(d) for d in dirs):
+                break
+        except (OSError, ValueError):  # a file being replaced as it was read
+            pass
+        time.sleep(0.05)
+    assert proc.poll() is None, "the case ended before it could be stopped"
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 143, err[-2000:]
