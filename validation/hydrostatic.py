@@ -228,15 +228,14 @@ def measure(run_dir: Path, quick: bool) -> tuple[list, dict]:
     checks = []
     checked = {2: min(finer[2] + [spacing2]), 3: min(finer[3] + [spacing3])}
 
-    is_target = _is_target
     for r in runs_:
-        if is_target(r) and r["ratio"] == RATIO[r["dim"]] and r["spacing"] == checked[r["dim"]]:
+        if _is_target(r) and r["ratio"] == RATIO[r["dim"]] and r["spacing"] == checked[r["dim"]]:
             params = {k: r[k] for k in ("dim", "spacing", "ratio", "width", "wall_pressure",
                                         "particles", "steps", "wall_s")}
 
             def trend(ratio, dim=r["dim"]):
                 return ", ".join(f"{q['spacing']:g} m: {q['l2_error']:.4f}" for q in runs_
-                                 if q["dim"] == dim and is_target(q) and q["ratio"] == ratio)
+                                 if q["dim"] == dim and _is_target(q) and q["ratio"] == ratio)
             ratio, other = RATIO[r["dim"]], OTHER_RATIO[r["dim"]]
             compare = trend(other)
             metric = f"{r['dim']}D particles+tait+consistent: L2 pressure error"

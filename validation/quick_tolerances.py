@@ -28,6 +28,7 @@ reads; the file records the commit of the runs it came from.
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import math
 import sys
@@ -73,13 +74,10 @@ def tolerance(metric: str, full: float, path: Path = PATH) -> float:
 
 def from_runs(run_root: Path) -> dict:
     """The derived entries of every case in :data:`CASES`, from ``run_root/CASE``'s full runs."""
-    from . import hydrostatic
-
-    modules = {"hydrostatic": hydrostatic}
     checks = {}
     commits = set()
     for case in CASES:
-        module = modules[case]
+        module = importlib.import_module(f"validation.{case}")
         measured = []
         for name, _ in module.runs(False):
             run_dir = run_root / case / name
