@@ -15,6 +15,9 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 PROBLEMS = {"hydrostatic", "archimedes", "damped_spring"}
 KNOBS = {"resolution", "cfl", "support_ratio", "eos", "precision"}
+# The status of a point the wall-time cap stopped: the machine's speed, not the physics
+# (2 of 7 Archimedes points passed the quick 20 s cap with two other processes on 2 cores).
+CAPPED = "stopped: passed the wall-time cap of {:g} s"
 
 
 @pytest.mark.slow
@@ -41,7 +44,13 @@ def test_tradeoff_quick(tmp_path):
         presets = {"default", "paper"} | ({"validated"} if prob["validated"] else set())
         assert {p["preset"] for p in mine if p["preset"]} == presets
         seen |= set(prob["knobs"])
-        for p in mine:
+        cap = data["parameters"]["wall_cap_s"]
+        capped = [p for p in mine if p["status"] == CAPPED.format(cap)]
+        for p in capped:  # a slow or busy machine: the alarm stopped it, no error judged
+            assert p["error"] is None and p["wall_s"] >= cap and p["id"] not in prob["pareto_front"]
+        assert len(capped) < len(mine) // 2, [p["id"] for p in capped]
+        judged = [p for p in mine if p not in capped]
+        for p in judged:
             assert p["status"] == "ok", (name, p["id"], p["status"])
             assert math.isfinite(p["error"]) and p["error"] >= 0, (name, p["id"])
             assert p["wall_s"] > 0 and p["steps"] > 0 and p["particles"] > 0, (name, p["id"])
@@ -61,10 +70,10 @@ def test_tradeoff_quick(tmp_path):
         # the front is non-empty, and exactly the points that no other point dominates
         front = set(prob["pareto_front"])
         assert front
-        for p in mine:
+        for p in judged:
             dominated = any(q["error"] <= p["error"] and q["wall_s"] <= p["wall_s"]
                             and (q["error"] < p["error"] or q["wall_s"] < p["wall_s"])
-                            for q in mine)
+                            for q in judged)
             assert (p["id"] in front) == (not dominated), (name, p["id"])
     assert seen == KNOBS
 
