@@ -2,17 +2,19 @@
 
 import os
 
-# Under pytest-xdist (the quick loop: python -m pytest -m "not slow" -n 2) each worker has a
-# core of its own, so each runs numba on one thread: two threads per worker on 2 cores made
-# the loop 1.5x slower (148 s against 99 s in one side-by-side run). The full suite runs in
-# one process with every thread, so the threaded kernels are tested there.
+# Under pytest-xdist (the README's commands run two workers, -n 2) each worker has a core of
+# its own, so each runs numba on one thread, and so do the studies it starts as
+# subprocesses: two threads per worker on 2 cores made the quick loop 1.5x slower (148 s
+# against 99 s in one side-by-side run). The checks of the threaded kernels against the
+# serial ones start their own process on every thread (every_thread_env).
+_THREADS_GIVEN = os.environ.get("NUMBA_NUM_THREADS")
 if os.environ.get("PYTEST_XDIST_WORKER"):
     os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
-import pytest
+import pytest  # noqa: E402
 
-from telesph import Domain, FluidBlock, Material, Scene, Solver, Walls
+from telesph import Domain, FluidBlock, Material, Scene, Solver, Walls  # noqa: E402
 
 # A tiny 2D scene file: a 0.2 x 0.4 m column (50 particles) in a 0.8 x 0.6 m box, without
 # fluid keys (what a profile fills: tests/test_profiles.py).
@@ -63,6 +65,48 @@ def blob_scene(dim=2, kernel="muller", ratio=1.5, form="consistent", n=8, nu=0.1
                  walls=Walls(model=walls),
                  material=Material(viscosity=nu, sound_speed=10.0, clamp_negative=False),
                  solver=Solver(kernel=kernel, support_ratio=ratio, pressure_force=form, **solver))
+
+
+def every_thread_env() -> dict[str, str]:
+    """The environment for a subprocess that must run numba's threaded kernels on as many
+    threads as the suite was started with (every core unless NUMBA_NUM_THREADS was set),
+    not the one thread of an xdist worker."""
+    env = {k: v for k, v in os.environ.items()  # not a worker: no conftest sets 1 again
+           if k not in ("NUMBA_NUM_THREADS", "PYTEST_XDIST_WORKER")}
+    if _THREADS_GIVEN is not None:
+        env["NUMBA_NUM_THREADS"] = _THREADS_GIVEN
+    return env
+
+
+# The longest tests (their modules' share of a whole run, most first), collected first: with
+# two xdist workers the long ones then run side by side instead of one worker finishing them
+# alone at the end. Measured with --durations (NUMBA_NUM_THREADS=1, beside 2 busy processes).
+LONGEST = ("test_body_models.py::test_quick_study", "test_validation.py::test_validation_quick",
+           "test_reliability.py::test_kernels_from_the_disk_cache",
+           "test_reliability.py::test_bounds_checked_pass", "test_benchmarks_tradeoff.py::",
+           "test_benchmarks.py::test_throughput_quick", "test_shipped_scenes.py::",
+           "test_defaults.py::test_quick_study", "test_benchmarks.py::")
+
+
+def pytest_configure(config):
+    # One paper figure's tests share its quick run (a module fixture, 1-4 min): they carry
+    # an xdist_group mark, and "loadgroup" keeps a group on one worker ("load", xdist's
+    # default for -n, made each figure once per worker: fig5's setup ran twice, 267 and
+    # 261 s). Unless --dist is given, the controller schedules by group and each worker
+    # (which parses the command line again, so sees no --dist) labels its tests by group.
+    if any(a.startswith("--dist") for a in config.invocation_params.args):
+        return
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        config.option.loadgroup = True
+    elif getattr(config.option, "dist", "no") == "load":
+        config.option.dist = "loadgroup"
+
+
+def pytest_collection_modifyitems(config, items):
+    def rank(item) -> int:
+        return next((i for i, key in enumerate(LONGEST) if key in item.nodeid), len(LONGEST))
+
+    items.sort(key=rank)  # stable: the rest keep pytest's order
 
 
 @pytest.fixture

@@ -1,10 +1,14 @@
 """Precision, threads, the stage plan, the time step and the particle store."""
 
+import os
+import subprocess
+import sys
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import blob_scene
+from conftest import blob_scene, every_thread_env
 
 import telesph
 from telesph import Simulation, scenes
@@ -12,6 +16,8 @@ from telesph.parallel import ParallelKernel
 from telesph.particles import Particles
 from telesph.shapes import wall_particle_positions
 from telesph.walls import clamp_to_box
+
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def dam(precision="float64", **solver):
@@ -36,7 +42,9 @@ def test_float32_and_float64_agree_on_a_short_dam_break():
     assert np.abs(v64 - v32).max() < 1e-3 * np.abs(v64).max()
 
 
-def test_serial_and_threaded_runs_are_bitwise_identical():
+def serial_and_threaded_states_agree() -> int:
+    """Run the coarse dam break serial, threaded on 1 thread and on every thread; assert
+    the states are bitwise equal and return the number of threads of the last run."""
     states = []
     for serial, threads in [(True, 1), (False, 1), (False, 0)]:
         sim = Simulation(dam(serial=serial, threads=threads))
@@ -46,6 +54,23 @@ def test_serial_and_threaded_runs_are_bitwise_identical():
     for other in states[1:]:
         for name in ("x", "v", "rho", "p"):
             assert np.array_equal(states[0][name], other[name]), name
+    return telesph.parallel.thread_count()
+
+
+def test_serial_and_threaded_runs_are_bitwise_identical():
+    import numba
+
+    if numba.config.NUMBA_NUM_THREADS > 1 or (os.cpu_count() or 1) < 2:
+        serial_and_threaded_states_agree()
+        return
+    # an xdist worker runs numba on one thread (conftest): check the threaded kernels on
+    # every thread in a process of their own
+    code = ("import sys; sys.path.insert(0, 'tests'); import test_engine; "
+            "print(test_engine.serial_and_threaded_states_agree())")
+    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=every_thread_env(),
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert int(r.stdout.split()[-1]) >= 2  # the threaded run really had several threads
 
 
 def test_serial_switch_selects_serial_variant():

@@ -14,7 +14,8 @@ from paper_figures import fig2
 from paper_figures.common import frames, read_csv
 from telesph.metrics import SheetLeakCounter
 
-pytestmark = pytest.mark.slow  # a paper figure's whole quick run: long for the quick loop
+# a paper figure's whole quick run: long for the quick loop; one worker makes it (conftest)
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("fig2")]
 
 STEM = fig2.SETUP_2D.stem
 

@@ -21,7 +21,8 @@ if str(ROOT) not in sys.path:  # paper_figures/ is a folder of the repository, n
 from paper_figures import fig3  # noqa: E402
 from paper_figures.common import read_csv  # noqa: E402
 
-pytestmark = pytest.mark.slow  # a paper figure's whole quick run: long for the quick loop
+# a paper figure's whole quick run: long for the quick loop; one worker makes it (conftest)
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("fig3")]
 
 WINDOW = 6.0  # s, averaging window for the float, inflated and final heights
 

@@ -33,7 +33,7 @@ from pathlib import Path
 import meshio
 import numpy as np
 import pytest
-from conftest import BODY, TINY
+from conftest import BODY, TINY, every_thread_env
 
 HERE = Path(__file__).resolve().parent
 CLI = [sys.executable, "-m", "telesph.cli"]
@@ -543,7 +543,8 @@ def _kernel_pass(out: Path, env: dict, only: str = "") -> dict:
     args = [sys.executable, str(HERE / "kernel_pass.py"), str(out)]
     if only:
         args += ["--only", only]
-    r = subprocess.run(args, capture_output=True, text=True, env={**os.environ, **env},
+    # every thread: the pass runs each case threaded as well as serial
+    r = subprocess.run(args, capture_output=True, text=True, env={**every_thread_env(), **env},
                        timeout=1500)
     report = json.loads(out.read_text()) if out.exists() else {"cases": []}
     bad = [c for c in report["cases"] if c["status"] != "completed"]
