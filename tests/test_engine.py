@@ -60,17 +60,19 @@ def serial_and_threaded_states_agree() -> int:
 def test_serial_and_threaded_runs_are_bitwise_identical():
     import numba
 
-    if numba.config.NUMBA_NUM_THREADS > 1 or (os.cpu_count() or 1) < 2:
+    env = every_thread_env()
+    wanted = int(env.get("NUMBA_NUM_THREADS", numba.config.NUMBA_DEFAULT_NUM_THREADS))
+    if numba.config.NUMBA_NUM_THREADS >= wanted:
         serial_and_threaded_states_agree()
         return
     # an xdist worker runs numba on one thread (conftest): check the threaded kernels on
     # every thread in a process of their own
     code = ("import sys; sys.path.insert(0, 'tests'); import test_engine; "
             "print(test_engine.serial_and_threaded_states_agree())")
-    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=every_thread_env(),
-                       capture_output=True, text=True, timeout=300)
+    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True,
+                       text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-3000:]
-    assert int(r.stdout.split()[-1]) >= 2  # the threaded run really had several threads
+    assert int(r.stdout.split()[-1]) == wanted  # the threaded run had every thread
 
 
 def test_serial_switch_selects_serial_variant():
@@ -88,8 +90,6 @@ def test_the_runtime_gets_a_short_spin_unless_the_user_chose_a_wait_policy():
     for name in parallel.WAIT_VARIABLES:  # any of them set: telesph sets nothing
         env = {name: "user's"}
         assert parallel.configure_runtime(env) == {name: "user's"} and len(env) == 1
-    import os
-
     assert any(k in os.environ for k in parallel.WAIT_VARIABLES)  # done on import
     ours = set(parallel._state["set_in_environment"])  # what telesph set (none if the user did)
     assert not ours & set(parallel.environment_without_ours())
