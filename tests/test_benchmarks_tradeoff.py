@@ -15,13 +15,12 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 PROBLEMS = {"hydrostatic", "archimedes", "damped_spring"}
 KNOBS = {"resolution", "cfl", "support_ratio", "eos", "precision"}
-# The status of a point the wall-time cap stopped: the machine's speed, not the physics
-# (2 of 7 Archimedes points passed the quick 20 s cap with two other processes on 2 cores).
-CAPPED = "stopped: passed the wall-time cap of {:g} s"
 
 
 @pytest.mark.slow
 def test_tradeoff_quick(tmp_path):
+    from validation import tradeoff_points
+
     env = {**os.environ, "NUMBA_NUM_THREADS": "1"}
     r = subprocess.run([sys.executable, "-m", "benchmarks", "tradeoff", "--quick", "--out",
                         str(tmp_path)], cwd=ROOT, capture_output=True, text=True, timeout=600,
@@ -45,7 +44,10 @@ def test_tradeoff_quick(tmp_path):
         assert {p["preset"] for p in mine if p["preset"]} == presets
         seen |= set(prob["knobs"])
         cap = data["parameters"]["wall_cap_s"]
-        capped = [p for p in mine if p["status"] == CAPPED.format(cap)]
+        # stopped by the wall-time cap: the machine's speed, not the physics (2 of 8
+        # Archimedes points passed the quick 20 s cap with two other processes on 2 cores)
+        capped = [p for p in mine
+                  if p["status"] == "stopped: " + tradeoff_points.CAP_MESSAGE.format(cap)]
         for p in capped:  # a slow or busy machine: the alarm stopped it, no error judged
             assert p["error"] is None and p["wall_s"] >= cap and p["id"] not in prob["pareto_front"]
         assert len(capped) < len(mine) // 2, [p["id"] for p in capped]

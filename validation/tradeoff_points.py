@@ -38,6 +38,10 @@ class _Stop(Exception):
     """Raised by the wall-time alarm to end a run early."""
 
 
+# Why a point the wall-time cap stopped has no error (its status: "stopped: " and this).
+CAP_MESSAGE = "passed the wall-time cap of {:g} s"
+
+
 @contextlib.contextmanager
 def _wall_cap(seconds: float) -> Iterator[None]:
     """While inside, raise :class:`_Stop` once ``seconds`` of wall time have passed (SIGALRM,
@@ -47,7 +51,7 @@ def _wall_cap(seconds: float) -> Iterator[None]:
         return
 
     def alarm(signum, frame):
-        raise _Stop(f"passed the wall-time cap of {seconds:g} s")
+        raise _Stop(CAP_MESSAGE.format(seconds))
 
     previous = signal.signal(signal.SIGALRM, alarm)
     signal.setitimer(signal.ITIMER_REAL, seconds)
