@@ -12,7 +12,7 @@ from conftest import blob_scene, every_thread_env
 
 import telesph
 from telesph import Simulation, scenes
-from telesph.parallel import ParallelKernel
+from telesph.parallel import BALANCE_PARTS, ParallelKernel, balanced_ranges
 from telesph.particles import Particles
 from telesph.shapes import wall_particle_positions
 from telesph.walls import clamp_to_box
@@ -93,6 +93,22 @@ def test_the_runtime_gets_a_short_spin_unless_the_user_chose_a_wait_policy():
     assert any(k in os.environ for k in parallel.WAIT_VARIABLES)  # done on import
     ours = set(parallel._state["set_in_environment"])  # what telesph set (none if the user did)
     assert not ours & set(parallel.environment_without_ours())
+
+
+@pytest.mark.parametrize("works", [
+    np.r_[np.ones(500, bool), np.zeros(1500, bool), np.ones(300, bool)],  # clustered
+    np.random.default_rng(3).random(1001) < 0.3,
+    np.zeros(50, bool),  # nothing to do
+    np.ones(7, bool),  # fewer rows than ranges
+])
+def test_balanced_ranges_cover_every_row_once_with_equal_work(works):
+    b = balanced_ranges(works)
+    assert b.size == BALANCE_PARTS + 1 and b[0] == 0 and b[-1] == works.size
+    assert np.all(np.diff(b) >= 0)  # consecutive, so every row lies in exactly one range
+    per = np.add.reduceat(np.r_[works, False].astype(int), b[:-1]) * (np.diff(b) > 0)
+    assert per.sum() == works.sum()
+    # every range within one row of its fair share, so any equal run of ranges is balanced
+    assert np.all(np.abs(per - works.sum() / BALANCE_PARTS) <= 1)
 
 
 def test_plan_lists_only_needed_stages_in_paper_order():

@@ -27,7 +27,7 @@ import numpy as np
 from numba import njit, prange
 
 from .kernels import grad_over_r_and_laplacian, w_density
-from .parallel import parallel_kernel
+from .parallel import balanced_ranges, parallel_kernel
 
 # solver.density, material.eos, solver.pressure_force: the names the kernels branch on
 DENSITY_MASS, DENSITY_VOLUME = 0, 1
@@ -47,18 +47,20 @@ def density(x, m, vol, phase, n, nb_start, nb_index, kc, mode, rho):
     with V the rest volumes ``vol`` (m^d).
     """
     w0 = w_density(0.0, kc)
-    for i in prange(n):
-        if phase[i] < 0:
-            continue
-        s = (m[i] if mode == DENSITY_MASS else vol[i]) * w0
-        for k in range(nb_start[i], nb_start[i + 1]):
-            j = nb_index[k]
-            rx = x[i, 0] - x[j, 0]
-            ry = x[i, 1] - x[j, 1]
-            rz = x[i, 2] - x[j, 2]
-            w = w_density(math.sqrt(rx * rx + ry * ry + rz * rz), kc)
-            s += (m[j] if mode == DENSITY_MASS else vol[j]) * w
-        rho[i] = s if mode == DENSITY_MASS else m[i] / vol[i] * s
+    ranges = balanced_ranges(phase[:n] >= 0)
+    for t in prange(ranges.size - 1):
+        for i in range(ranges[t], ranges[t + 1]):
+            if phase[i] < 0:
+                continue
+            s = (m[i] if mode == DENSITY_MASS else vol[i]) * w0
+            for k in range(nb_start[i], nb_start[i + 1]):
+                j = nb_index[k]
+                rx = x[i, 0] - x[j, 0]
+                ry = x[i, 1] - x[j, 1]
+                rz = x[i, 2] - x[j, 2]
+                w = w_density(math.sqrt(rx * rx + ry * ry + rz * rz), kc)
+                s += (m[j] if mode == DENSITY_MASS else vol[j]) * w
+            rho[i] = s if mode == DENSITY_MASS else m[i] / vol[i] * s
 
 
 @njit(inline="always", cache=True)
@@ -121,28 +123,30 @@ def wall_pressure(x, rho, p, rho0, phase, n, nb_start, nb_index, kc, g, eos, sti
     (or without a neighbour list) gets p_w = 0, rho_w = rho0. The kernel is
     the density kernel W; ``g`` is the gravity (3,) m/s^2.
     """
-    for i in prange(n):
-        if phase[i] >= 0:
-            continue
-        sw = 0.0
-        sp = 0.0
-        sg = 0.0
-        for k in range(nb_start[i], nb_start[i + 1]):
-            j = nb_index[k]
-            if phase[j] < 0:
+    ranges = balanced_ranges(phase[:n] < 0)
+    for t in prange(ranges.size - 1):
+        for i in range(ranges[t], ranges[t + 1]):
+            if phase[i] >= 0:
                 continue
-            rx = x[i, 0] - x[j, 0]
-            ry = x[i, 1] - x[j, 1]
-            rz = x[i, 2] - x[j, 2]
-            w = w_density(math.sqrt(rx * rx + ry * ry + rz * rz), kc)
-            sw += w
-            sp += p[j] * w
-            sg += rho[j] * (g[0] * rx + g[1] * ry + g[2] * rz) * w
-        pw = (sp + sg) / sw if sw > 0.0 else 0.0
-        if clamp and pw < 0.0:
-            pw = 0.0
-        out_p[i] = pw
-        out_rho[i] = _eos_density(pw, rho0[i], eos, stiffness, gamma)
+            sw = 0.0
+            sp = 0.0
+            sg = 0.0
+            for k in range(nb_start[i], nb_start[i + 1]):
+                j = nb_index[k]
+                if phase[j] < 0:
+                    continue
+                rx = x[i, 0] - x[j, 0]
+                ry = x[i, 1] - x[j, 1]
+                rz = x[i, 2] - x[j, 2]
+                w = w_density(math.sqrt(rx * rx + ry * ry + rz * rz), kc)
+                sw += w
+                sp += p[j] * w
+                sg += rho[j] * (g[0] * rx + g[1] * ry + g[2] * rz) * w
+            pw = (sp + sg) / sw if sw > 0.0 else 0.0
+            if clamp and pw < 0.0:
+                pw = 0.0
+            out_p[i] = pw
+            out_rho[i] = _eos_density(pw, rho0[i], eos, stiffness, gamma)
 
 
 @parallel_kernel
@@ -169,77 +173,79 @@ def pressure_viscosity_acceleration(x, v, m, rho, p, p_bb, phase, n, nb_start, n
         q_bb[i] = p_bb[i] / rr
     eps2 = (1e-9 * kc[1]) ** 2
     av_eps = 0.01 * kc[1] * kc[1]
-    for i in prange(n):
-        a[i, 0] = 0.0
-        a[i, 1] = 0.0
-        a[i, 2] = 0.0
-        if phase[i] < 0:
-            continue
-        rhoi = rho[i]
-        xi0 = x[i, 0]
-        xi1 = x[i, 1]
-        xi2 = x[i, 2]
-        vi0 = v[i, 0]
-        vi1 = v[i, 1]
-        vi2 = v[i, 2]
-        body_i = phase[i] > 0
-        ax = 0.0
-        ay = 0.0
-        az = 0.0
-        for k in range(nb_start[i], nb_start[i + 1]):
-            j = nb_index[k]
-            rx = xi0 - x[j, 0]
-            ry = xi1 - x[j, 1]
-            rz = xi2 - x[j, 2]
-            r2 = rx * rx + ry * ry + rz * rz
-            if r2 < eps2:
-                continue  # coincident: no direction to push along
-            r = math.sqrt(r2)
-            wall = phase[j] < 0
-            push = True
-            # qs = p_i / rho_i^2 + p_j / rho_j^2 (the consistent form), ps = p_i + p_j
-            if wall:
-                rhoj = rho[j] if wall_own else rhoi
-                qs = q[i] + (q[j] if wall_own else q[i])
-                ps = p[i] + (p[j] if wall_own else p[i])
-                dvx = vi0
-                dvy = vi1
-                dvz = vi2
-            else:
-                rhoj = rho[j]
-                if body_i and phase[j] > 0:
-                    qs = q_bb[i] + q_bb[j]
-                    ps = p_bb[i] + p_bb[j]
-                    push = body_pressure[phase[i]] != 0 and body_pressure[phase[j]] != 0
+    ranges = balanced_ranges(phase[:n] >= 0)
+    for t in prange(ranges.size - 1):
+        for i in range(ranges[t], ranges[t + 1]):
+            a[i, 0] = 0.0
+            a[i, 1] = 0.0
+            a[i, 2] = 0.0
+            if phase[i] < 0:
+                continue
+            rhoi = rho[i]
+            xi0 = x[i, 0]
+            xi1 = x[i, 1]
+            xi2 = x[i, 2]
+            vi0 = v[i, 0]
+            vi1 = v[i, 1]
+            vi2 = v[i, 2]
+            body_i = phase[i] > 0
+            ax = 0.0
+            ay = 0.0
+            az = 0.0
+            for k in range(nb_start[i], nb_start[i + 1]):
+                j = nb_index[k]
+                rx = xi0 - x[j, 0]
+                ry = xi1 - x[j, 1]
+                rz = xi2 - x[j, 2]
+                r2 = rx * rx + ry * ry + rz * rz
+                if r2 < eps2:
+                    continue  # coincident: no direction to push along
+                r = math.sqrt(r2)
+                wall = phase[j] < 0
+                push = True
+                # qs = p_i / rho_i^2 + p_j / rho_j^2 (the consistent form), ps = p_i + p_j
+                if wall:
+                    rhoj = rho[j] if wall_own else rhoi
+                    qs = q[i] + (q[j] if wall_own else q[i])
+                    ps = p[i] + (p[j] if wall_own else p[i])
+                    dvx = vi0
+                    dvy = vi1
+                    dvz = vi2
                 else:
-                    qs = q[i] + q[j]
-                    ps = p[i] + p[j]
-                dvx = vi0 - v[j, 0]
-                dvy = vi1 - v[j, 1]
-                dvz = vi2 - v[j, 2]
-            # grad_i W(|x_i - x_j|) = W'(r) (x_i - x_j) / r = g (x_i - x_j)
-            g, lap = grad_over_r_and_laplacian(r, kc)
-            if push:
-                if form == FORCE_PAPER:
-                    c = -m[j] * ps / (2.0 * rhoj * rhoi)
-                else:
-                    c = -m[j] * qs
-                if av != 0.0:
-                    vr = dvx * rx + dvy * ry + dvz * rz
-                    if vr < 0.0:
-                        c += m[j] * av * vr / ((r2 + av_eps) * 0.5 * (rhoi + rhoj))
-                cg = c * g
-                ax += cg * rx
-                ay += cg * ry
-                az += cg * rz
-            if mu != 0.0 and (not wall or wall_viscosity):
-                cv = mu * m[j] / (rhoj * rhoi) * lap
-                ax -= cv * dvx
-                ay -= cv * dvy
-                az -= cv * dvz
-        a[i, 0] = ax
-        a[i, 1] = ay
-        a[i, 2] = az
+                    rhoj = rho[j]
+                    if body_i and phase[j] > 0:
+                        qs = q_bb[i] + q_bb[j]
+                        ps = p_bb[i] + p_bb[j]
+                        push = body_pressure[phase[i]] != 0 and body_pressure[phase[j]] != 0
+                    else:
+                        qs = q[i] + q[j]
+                        ps = p[i] + p[j]
+                    dvx = vi0 - v[j, 0]
+                    dvy = vi1 - v[j, 1]
+                    dvz = vi2 - v[j, 2]
+                # grad_i W(|x_i - x_j|) = W'(r) (x_i - x_j) / r = g (x_i - x_j)
+                g, lap = grad_over_r_and_laplacian(r, kc)
+                if push:
+                    if form == FORCE_PAPER:
+                        c = -m[j] * ps / (2.0 * rhoj * rhoi)
+                    else:
+                        c = -m[j] * qs
+                    if av != 0.0:
+                        vr = dvx * rx + dvy * ry + dvz * rz
+                        if vr < 0.0:
+                            c += m[j] * av * vr / ((r2 + av_eps) * 0.5 * (rhoi + rhoj))
+                    cg = c * g
+                    ax += cg * rx
+                    ay += cg * ry
+                    az += cg * rz
+                if mu != 0.0 and (not wall or wall_viscosity):
+                    cv = mu * m[j] / (rhoj * rhoi) * lap
+                    ax -= cv * dvx
+                    ay -= cv * dvy
+                    az -= cv * dvz
+            a[i, 0] = ax
+            a[i, 1] = ay
+            a[i, 2] = az
 
 
 @parallel_kernel

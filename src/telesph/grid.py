@@ -28,7 +28,7 @@ import numpy as np
 from numba import prange
 
 from .kernels import w_density
-from .parallel import parallel_kernel, serial_kernel
+from .parallel import balanced_ranges, parallel_kernel, serial_kernel
 
 MAX_CELLS = 1 << 26  # cells of one grid (its cell-start array: 8 B a cell)
 
@@ -99,44 +99,46 @@ def _scan_neighbours(x, n, cell, dims, reach, start, order, active, gather, h2, 
     """
     nx, ny, nz = dims[0], dims[1], dims[2]
     w0 = w_density(0.0, kc)
-    for i in prange(n):
-        k = 0
-        nw = 0
-        base = i * cap
-        if active[i]:
-            sr = 0.0
-            if dens_mode >= 0:  # (without a density the arrays are 1-element dummies)
-                sr = (m[i] if dens_mode == 0 else vol[i]) * w0
-            c = cell[i]
-            ix = c % nx
-            iy = (c // nx) % ny
-            iz = c // (nx * ny)
-            x0 = max(ix - reach, 0)
-            x1 = min(ix + reach, nx - 1)
-            xi0 = x[i, 0]
-            xi1 = x[i, 1]
-            xi2 = x[i, 2]
-            for jz in range(max(iz - reach, 0), min(iz + reach + 1, nz)):
-                for jy in range(max(iy - reach, 0), min(iy + reach + 1, ny)):
-                    row = (jz * ny + jy) * nx
-                    for s in range(start[row + x0], start[row + x1 + 1]):
-                        j = order[s]
-                        rx = xi0 - x[j, 0]
-                        ry = xi1 - x[j, 1]
-                        rz = xi2 - x[j, 2]
-                        r2 = rx * rx + ry * ry + rz * rz
-                        if r2 <= h2 and j != i:
-                            if k < cap:
-                                padded[base + k] = j
-                            k += 1
-                            nw += gather[j]
-                            if dens_mode >= 0:
-                                w = w_density(math.sqrt(r2), kc)
-                                sr += (m[j] if dens_mode == 0 else vol[j]) * w
-            if dens_mode >= 0:
-                rho[i] = sr if dens_mode == 0 else m[i] / vol[i] * sr
-        counts[i + 1] = k
-        gathered[i] = nw
+    ranges = balanced_ranges(active[:n])
+    for t in prange(ranges.size - 1):
+        for i in range(ranges[t], ranges[t + 1]):
+            k = 0
+            nw = 0
+            base = i * cap
+            if active[i]:
+                sr = 0.0
+                if dens_mode >= 0:  # (without a density the arrays are 1-element dummies)
+                    sr = (m[i] if dens_mode == 0 else vol[i]) * w0
+                c = cell[i]
+                ix = c % nx
+                iy = (c // nx) % ny
+                iz = c // (nx * ny)
+                x0 = max(ix - reach, 0)
+                x1 = min(ix + reach, nx - 1)
+                xi0 = x[i, 0]
+                xi1 = x[i, 1]
+                xi2 = x[i, 2]
+                for jz in range(max(iz - reach, 0), min(iz + reach + 1, nz)):
+                    for jy in range(max(iy - reach, 0), min(iy + reach + 1, ny)):
+                        row = (jz * ny + jy) * nx
+                        for s in range(start[row + x0], start[row + x1 + 1]):
+                            j = order[s]
+                            rx = xi0 - x[j, 0]
+                            ry = xi1 - x[j, 1]
+                            rz = xi2 - x[j, 2]
+                            r2 = rx * rx + ry * ry + rz * rz
+                            if r2 <= h2 and j != i:
+                                if k < cap:
+                                    padded[base + k] = j
+                                k += 1
+                                nw += gather[j]
+                                if dens_mode >= 0:
+                                    w = w_density(math.sqrt(r2), kc)
+                                    sr += (m[j] if dens_mode == 0 else vol[j]) * w
+                if dens_mode >= 0:
+                    rho[i] = sr if dens_mode == 0 else m[i] / vol[i] * sr
+            counts[i + 1] = k
+            gathered[i] = nw
 
 
 @parallel_kernel
@@ -158,13 +160,15 @@ def max_displacement2(x, x_ref, n):
 @parallel_kernel
 def _compact(n, cap, nb_start, padded, active, nb_index):
     """Copy each active particle's neighbours from its padded row to its CSR range."""
-    for i in prange(n):
-        if not active[i]:
-            continue
-        s = nb_start[i]
-        base = i * cap
-        for k in range(nb_start[i + 1] - s):
-            nb_index[s + k] = padded[base + k]
+    ranges = balanced_ranges(active[:n])
+    for t in prange(ranges.size - 1):
+        for i in range(ranges[t], ranges[t + 1]):
+            if not active[i]:
+                continue
+            s = nb_start[i]
+            base = i * cap
+            for k in range(nb_start[i + 1] - s):
+                nb_index[s + k] = padded[base + k]
 
 
 @serial_kernel

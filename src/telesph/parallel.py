@@ -20,6 +20,7 @@ import types
 from collections.abc import Callable
 
 import numba
+import numpy as np
 
 _state = {"serial": False, "set_in_environment": ()}
 
@@ -128,3 +129,42 @@ def parallel_kernel(fn: Callable) -> ParallelKernel:
 def serial_kernel(fn: Callable):
     """Decorator for kernels that are inherently serial (cached njit)."""
     return numba.njit(cache=True)(fn)
+
+
+
+# Ranges per balanced loop: divisible by every thread count up to 6 (and 8, 10, 12, ...);
+# a constant, since a kernel that asks numba for its thread count cannot be cached.
+BALANCE_PARTS = 240
+
+
+@numba.njit(cache=True)
+def balanced_ranges(works):
+    """Cut rows [0, n) into :data:`BALANCE_PARTS` consecutive ranges, each holding about
+    the same number of rows whose ``works`` (bool, (n,)) is set. Returns the bounds
+    (BALANCE_PARTS + 1,) int64: range t is rows bounds[t] to bounds[t + 1].
+
+    ``prange`` splits its range into equal slices; the wall particles, sorted in
+    among the fluid by cell, skip most of the work of a fluid kernel (and the
+    fluid that of a wall kernel), so equal slices of rows are not equal work:
+    on the 3D dam break the first half of the rows holds 55 % of the fluid. A
+    kernel loops ``for t in prange(bounds.size - 1)`` over these ranges instead;
+    every row is computed as before, so results are bitwise unchanged. prange
+    hands each thread an equal run of consecutive ranges: equal work.
+    """
+    n = works.size
+    parts = BALANCE_PARTS
+    total = 0
+    for i in range(n):
+        total += works[i]
+    bounds = np.full(parts + 1, n, dtype=np.int64)
+    bounds[0] = 0
+    k = 1
+    seen = 0
+    for i in range(n):
+        if k >= parts:
+            break
+        seen += works[i]
+        while k < parts and seen * parts >= k * total:
+            bounds[k] = i + 1
+            k += 1
+    return bounds
