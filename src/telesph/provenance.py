@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import datetime as _dt
+import functools
 import json
 import os
 import platform
@@ -58,6 +59,13 @@ def machine_info() -> dict:
 
 def versions() -> dict[str, str | None]:
     """Versions of python, numpy, numba, scipy, meshio and telesph."""
+    return dict(_versions())
+
+
+@functools.cache
+def _versions() -> dict[str, str | None]:
+    # once per process: the modules in memory do not change with the installed metadata
+    # after import, and reading it (about 50 ms here) cost every run twice
     from importlib import metadata as md
 
     out: dict[str, str | None] = {"python": platform.python_version()}

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import copy
 import difflib
+import functools
 import math
 import re
 import tomllib
@@ -145,7 +146,10 @@ def apply_set(raw: dict, item: str, source: str | None = None) -> None:
 
 # -- validation ------------------------------------------------------------
 
+@functools.cache
 def _hints(cls) -> dict:
+    """The type hints of a scene dataclass (read only; cached: they are fixed, and
+    resolving them again for every section of every scene load was slow)."""
     return typing.get_type_hints(cls)
 
 
