@@ -7,9 +7,11 @@
   ``python -m benchmarks all``, each in its own process, in that order; then ``docs``.
   With ``--quick`` (the tests' coarse versions) the results and documents go to ``--out``
   (default: a fresh temporary folder), never over the committed ones.
-- ``docs``: write ``docs/validation.md``, ``docs/paper_figures.md`` and
-  ``docs/performance.md`` from the result files already there, and the README's options
-  table from the scene schema.
+- ``docs``: write ``docs/validation.md``, ``docs/paper_figures.md``,
+  ``docs/performance.md``, ``docs/defaults.md`` and ``docs/body_models.md`` from the result
+  files already there, and the README's options table from the scene schema. The studies
+  write only under their output folders (a tracked file changed elsewhere would mark the
+  checkout dirty, and every later run of ``all`` would record another commit).
 - ``check``: exit 1 naming every committed document that differs from what ``docs`` would
   write (the test suite runs this).
 """
@@ -22,13 +24,15 @@ import sys
 import tempfile
 from pathlib import Path
 
-from . import figures_doc, performance_doc, readme, validation_doc
+from . import figures_doc, performance_doc, readme, studies_doc, validation_doc
 from .common import DOCS, ROOT
 
 DOCUMENTS = {"validation.md": validation_doc.generate, "paper_figures.md": figures_doc.generate,
-             "performance.md": performance_doc.generate}
+             "performance.md": performance_doc.generate, "defaults.md": studies_doc.defaults_page,
+             "body_models.md": studies_doc.body_models_page}
 SOURCES = {"validation.md": "validation", "paper_figures.md": "paper_figures",
-           "performance.md": "benchmarks"}  # a --quick run's subfolders of --out
+           "performance.md": "benchmarks", "defaults.md": "validation",
+           "body_models.md": "validation"}  # a --quick run's subfolders of --out
 
 
 def commands(quick: bool, out: Path | None, resume: bool = False) -> list[list[str]]:

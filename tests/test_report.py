@@ -4,8 +4,10 @@ links resolve, and a summary merged from several commits says so."""
 import json
 import re
 
+import pytest
+
 from report import __main__ as report
-from report import validation_doc
+from report import studies_doc, validation_doc
 from report.common import DOCS, ROOT
 
 
@@ -19,6 +21,30 @@ def test_generated_links_resolve():
         for target in re.findall(r"\]\(([^)#]+)\)", text):
             if "://" not in target:
                 assert (DOCS / target).exists(), (name, target)
+
+
+@pytest.mark.parametrize("study, stem", [("defaults", "defaults"),
+                                         ("body_models", "body_models")])
+def test_a_study_writes_only_under_its_output_folder(study, stem, tmp_path, monkeypatch):
+    """A tracked file changed outside an output folder marks the checkout dirty, and each
+    later study of ``python -m report all`` would record another commit: the studies'
+    pages are the report's to write."""
+    import importlib
+
+    module = importlib.import_module(f"validation.{study}")
+    doc = json.loads((ROOT / "validation" / "output" / f"{stem}.json").read_text())
+    page = (DOCS / f"{stem}.md").read_text()
+    monkeypatch.setattr(module, "DEFAULT_OUT", tmp_path)  # the full study's own folder
+    module.write_outputs(doc, tmp_path, stem)
+    assert (DOCS / f"{stem}.md").read_text() == page
+    assert {p.name for p in tmp_path.iterdir()} >= {f"{stem}.md"}
+    assert report.documents()[f"{stem}.md"] == page
+
+
+def test_a_study_page_without_results_says_how_to_make_them(tmp_path):
+    assert "python -m validation.defaults" in studies_doc.defaults_page(tmp_path, tmp_path)
+    assert "python -m validation.body_models" in studies_doc.body_models_page(tmp_path,
+                                                                              tmp_path)
 
 
 def _summary(commits):
