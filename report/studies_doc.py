@@ -13,32 +13,22 @@ from .common import DOCS, load, rel
 OUT = Path(__file__).resolve().parent.parent / "validation" / "output"
 
 
-def _document(out: Path, stem: str) -> tuple[dict, str] | None:
-    """The results document of a study in ``out`` (the full one, else the quick one) and
-    its file stem; None when neither is there."""
+def _page(out: Path, docs: Path, stem: str, figure: str, title: str, module) -> str:
+    """A study's page from its results document in ``out`` (the full one, else the quick
+    one; ``figure``: the figure's file name after the stem), or how to make them."""
     for s in (stem, f"{stem}_quick"):
         if (out / f"{s}.json").exists():
-            return load(out / f"{s}.json"), s
-    return None
-
-
-def _missing(title: str, command: str) -> str:
-    return f"# {title}\n\nNo results yet: run `{command}`, then `python -m report docs`.\n"
+            return module.docs_page(load(out / f"{s}.json"), rel(out / f"{s}{figure}", docs))
+    return (f"# {title}\n\nNo results yet: run `python -m {module.__name__}`, then "
+            "`python -m report docs`.\n")
 
 
 def defaults_page(out: Path = OUT, docs: Path = DOCS) -> str:
     """docs/defaults.md from ``out``'s defaults results."""
-    found = _document(out, "defaults")
-    if found is None:
-        return _missing("The defaults and the paper profile", "python -m validation.defaults")
-    doc, stem = found
-    return defaults.docs_page(doc, rel(out / f"{stem}_front.png", docs))
+    return _page(out, docs, "defaults", "_front.png", "The defaults and the paper profile",
+                 defaults)
 
 
 def body_models_page(out: Path = OUT, docs: Path = DOCS) -> str:
     """docs/body_models.md from ``out``'s body-model results."""
-    found = _document(out, "body_models")
-    if found is None:
-        return _missing("The body models", "python -m validation.body_models")
-    doc, stem = found
-    return body_models.docs_page(doc, rel(out / f"{stem}.png", docs))
+    return _page(out, docs, "body_models", ".png", "The body models", body_models)
