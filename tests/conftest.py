@@ -1,6 +1,9 @@
 """Tiny scenes shared by the tests (kept small: the tests share compiled kernels)."""
 
 import os
+import subprocess
+import sys
+from pathlib import Path
 
 # Under pytest-xdist (the README's commands run two workers, -n 2) each worker has a core of
 # its own, so each runs numba on one thread, and so do the studies it starts as
@@ -15,6 +18,8 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from telesph import Domain, FluidBlock, Material, Scene, Solver, Walls  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
 
 # A tiny 2D scene file: a 0.2 x 0.4 m column (50 particles) in a 0.8 x 0.6 m box, without
 # fluid keys (what a profile fills: tests/test_profiles.py).
@@ -107,6 +112,22 @@ def pytest_collection_modifyitems(config, items):
         return next((i for i, key in enumerate(LONGEST) if key in item.nodeid), len(LONGEST))
 
     items.sort(key=rank)  # stable: the rest keep pytest's order
+
+
+QUICK_CASES = ("damped_spring", "hydrostatic", "archimedes", "penetration")
+
+
+@pytest.fixture(scope="session")
+def quick_validation(tmp_path_factory):
+    """``(out, completed process)`` of one ``python -m validation CASES --quick`` run, shared
+    by the tests that read it: the validation test, and the body-model study, which measures
+    the run directories of its default model's scenes there instead of running them again
+    (``--runs-from``). Both carry the mark ``xdist_group("validation_quick")``, so one
+    worker runs it once."""
+    out = tmp_path_factory.mktemp("validation_quick")
+    r = subprocess.run([sys.executable, "-m", "validation", *QUICK_CASES, "--quick", "--out",
+                        str(out)], cwd=ROOT, capture_output=True, text=True, timeout=900)
+    return out, r
 
 
 @pytest.fixture

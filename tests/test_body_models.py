@@ -97,13 +97,49 @@ def test_assemble_adds_new_problems_to_a_results_document(tmp_path):
     assert commits == {"archimedes": "c1", "archimedes_3d": "c2"}
 
 
+def test_runner_measures_a_shared_run_of_the_same_scene_at_this_commit(tmp_path):
+    from telesph.provenance import git_commit
+    from validation import archimedes
+
+    sc = archimedes.scene(True, part="b")
+    other = archimedes.scene(True, part="a")
+
+    def fake(name: str, scene, commit, status="completed"):
+        d = tmp_path / "shared" / name
+        d.mkdir(parents=True)
+        (d / "scene.toml").write_text(scenefile.dumps(scene))
+        (d / "run.json").write_text(json.dumps({"status": status, "commit": commit}))
+        return d
+
+    fake("old", sc, "0" * 40)  # another commit: not the same code
+    fake("stopped", sc, git_commit(), status="stopped")  # not finished
+    fake("a", other, git_commit())
+    runner = bm.Runner(tmp_path / "study", shared=[tmp_path / "shared"])
+    assert runner._same_scene(other) == tmp_path / "shared" / "a"
+    assert runner._same_scene(sc) is None
+    fresh = bm.Runner(tmp_path / "study", shared=[tmp_path / "shared"])
+    good = fake("good", sc, git_commit())
+    assert fresh._same_scene(sc) == good
+    assert fresh.run("archimedes", "b", {}, lambda: sc, {}) == good  # measured, not run
+    assert not (tmp_path / "study").exists()
+    assert bm.Runner(tmp_path / "study")._same_scene(sc) is None  # nothing shared
+
+
 @pytest.mark.slow
-def test_quick_study_of_the_default_model(tmp_path):
+@pytest.mark.xdist_group("validation_quick")  # on the worker that holds the quick validation
+def test_quick_study_of_the_default_model(tmp_path, quick_validation, capsys):
     """Every problem of the study, coarse and short, on the shipped body model: it runs
-    through run directories, every check has a value, and the Archimedes part holds."""
+    through run directories, every check has a value, and the Archimedes part holds. The
+    quick validation ran the same Archimedes scenes (the shipped model is the validation's
+    default): they are measured there, not run again (``--runs-from``)."""
     name = "rest_volume_hybrid"
     assert bm.model_keys(name)["body.ldens"] == scenefile.load("membrane_2d").body[0].ldens
-    code = bm.main(["--quick", "--out", str(tmp_path), "--models", name])
+    runs = quick_validation[0] / "runs"
+    code = bm.main(["--quick", "--out", str(tmp_path), "--models", name, "--runs-from",
+                    str(runs)])
+    shared = [ln for ln in capsys.readouterr().out.splitlines() if "the same scene ran in" in ln]
+    for part in ("a3d", "b3d", "a", "b"):  # the Archimedes runs of both studies' default
+        assert any(ln.startswith(f"archimedes / {part}_") for ln in shared), (part, shared)
     doc = json.loads((tmp_path / "body_models_quick.json").read_text())
     assert code == (0 if doc["chosen"] else 1)
     problems = doc["models"][name]["problems"]

@@ -67,10 +67,9 @@ def test_guard_flags_each_kind_of_change():
 
 
 @pytest.mark.slow
-def test_validation_quick(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "validation", "damped_spring", "hydrostatic",
-                        "archimedes", "penetration", "--quick", "--out", str(tmp_path)], cwd=ROOT,
-                       capture_output=True, text=True, timeout=900)
+@pytest.mark.xdist_group("validation_quick")  # with the body-model study, which reads its runs
+def test_validation_quick(quick_validation):
+    tmp_path, r = quick_validation
     assert r.returncode in (0, 1), r.stderr[-3000:]
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["quick"] is True and "machine" in summary and "commit" in summary

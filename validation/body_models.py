@@ -1,6 +1,7 @@
 """The body-model study: every candidate telescopic-body model through the same checks.
 
-``python -m validation.body_models [--quick] [--out DIR] [--models NAME ...] [--render]``
+``python -m validation.body_models [--quick] [--out DIR] [--models NAME ...] [--render]
+[--runs-from DIR ...]``
 
 A body model is the set of keys that decide how a body meets the fluid and itself
 (:data:`MODELS`): the density summation (``solver.density``), where L^dens acts
@@ -46,7 +47,9 @@ smallest worst value / tolerance), reported as the best of the models run. Resul
 processes (``--models A B`` in one, ``--models C`` in another, at one commit) and
 ``--assemble --models A B C`` builds the results from them. ``--quick``: the case
 modules' quick settings, two extremes cases, a short Fig. 3 at twice the spacing; for the
-tests.
+tests. ``--runs-from DIR``: a finished run directory under DIR (a validation run's
+``OUT/runs``) of the same resolved scene at the same commit is measured instead of running
+the scene again: the shipped model's Archimedes scenes are the validation case's own.
 """
 
 from __future__ import annotations
@@ -64,7 +67,7 @@ import numpy as np
 from paper_figures import fig3
 from paper_figures.common import story_check
 from telesph import profiles, scenefile
-from telesph.provenance import relative_to_repo
+from telesph.provenance import git_commit, relative_to_repo
 from telesph.scene import SceneError
 
 from . import archimedes, penetration
@@ -164,19 +167,44 @@ class Runner:
     """Runs a scene into ``root/PROBLEM/NAME_KEYSID`` once per key set in this process
     (models sharing a baseline share its runs); with ``fresh`` False a finished run
     directory already there is measured as it is. A run directory another process is
-    writing is waited for, then measured."""
+    writing is waited for, then measured. ``shared``: folders of other run directories
+    (a validation run's ``OUT/runs``); a finished one there of the same resolved scene
+    (scene.toml) at the same commit is measured instead of running the scene again."""
 
-    def __init__(self, out: Path, fresh: bool = True, done: set | None = None):
+    def __init__(self, out: Path, fresh: bool = True, done: set | None = None,
+                 shared: list[Path] | tuple = ()):
         self.out = Path(out)  # the results file's folder
         self.root = self.out / "runs" / NAME
         self.fresh = fresh
         self.done = set() if done is None else done  # run directories run in this process
+        self.shared = [Path(p) for p in shared]
+        self._index: dict[str, Path] | None = None
+
+    def _same_scene(self, sc) -> Path | None:
+        """A finished run directory under ``shared`` of scene ``sc`` at this commit."""
+        if not self.shared:
+            return None
+        if self._index is None:
+            commit = git_commit()
+            self._index = {}
+            for folder in self.shared:
+                for info in sorted(folder.rglob("run.json")):
+                    d = info.parent
+                    if (d / "scene.toml").exists() and _finished(d) and (
+                            run_info(d).get("commit") == commit):
+                        self._index.setdefault((d / "scene.toml").read_text(), d)
+        return self._index.get(scenefile.dumps(sc))
 
     def run(self, problem: str, name: str, keys: dict, build, params: dict) -> Path:
         run_dir = self.root / problem / f"{name}_{keys_id(keys)}"
         if run_dir in self.done or (not self.fresh and _finished(run_dir)):
             return run_dir
         sc = build()
+        same = self._same_scene(sc)
+        if same is not None:
+            print(f"{problem} / {run_dir.name}: the same scene ran in "
+                  f"{relative_to_repo(same)}", flush=True)
+            return same
         print(f"{problem} / {run_dir.name} ...", flush=True)
         while True:
             try:
@@ -380,11 +408,11 @@ def _check(value, tolerance) -> dict:
 
 
 def run_model(model: str, out: Path, quick: bool, problems=PROBLEMS, cache=None,
-              fresh: bool = True) -> dict:
-    """Every problem of one model: its metrics and checks."""
+              fresh: bool = True, shared=()) -> dict:
+    """Every problem of one model: its metrics and checks (``shared``: see :class:`Runner`)."""
     keys = model_keys(model)
     cache = {} if cache is None else cache
-    runner = Runner(out, fresh, cache.setdefault("run_dirs", set()))
+    runner = Runner(out, fresh, cache.setdefault("run_dirs", set()), shared)
     res = {"keys": keys, "about": MODELS[model][1], "problems": {}}
     for problem in problems:
         if problem == "extremes":
@@ -715,6 +743,10 @@ def main(argv: list[str] | None = None) -> int:
                         "there (completed or diverged) instead of running them again")
     parser.add_argument("--resume", action="store_true", help="continue what a stopped run "
                         "of this commit left in OUT/runs (python -m validation --resume)")
+    parser.add_argument("--runs-from", nargs="*", type=Path, default=[], metavar="DIR",
+                        help="folders of other run directories (a validation run's OUT/runs): "
+                        "a finished run there of the same resolved scene at this commit is "
+                        "measured instead of run again")
     parser.add_argument("--assemble", action="store_true", help="run nothing: build the "
                         "results from the models' files in OUT/body_models_parts (written "
                         "by runs of --models in separate processes)")
@@ -742,7 +774,8 @@ def main(argv: list[str] | None = None) -> int:
     cache: dict = {}
     if not args.assemble:
         for m in args.models:
-            res = run_model(m, args.out, args.quick, args.problems, cache, not args.reuse)
+            res = run_model(m, args.out, args.quick, args.problems, cache, not args.reuse,
+                            args.runs_from)
             save_part(parts / f"{m}.json", res, prov)
     results, commits = assemble([parts, *args.parts], args.models)
     prov = {**prov, "commit": "; ".join(sorted(set(commits.values())))}
