@@ -131,9 +131,9 @@ def serial_kernel(fn: Callable):
     return numba.njit(cache=True)(fn)
 
 
-
-# Ranges per balanced loop: divisible by every thread count up to 6 (and 8, 10, 12, ...);
-# a constant, since a kernel that asks numba for its thread count cannot be cached.
+# Ranges per balanced loop: divisible by the thread counts 1-6, 8, 10, 12, 15, 16, 20 and 24
+# (other counts split them within one range); a constant, since a kernel that asks numba
+# for its thread count cannot be cached.
 BALANCE_PARTS = 240
 
 
