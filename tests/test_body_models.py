@@ -104,15 +104,17 @@ def test_runner_measures_a_shared_run_of_the_same_scene_at_this_commit(tmp_path)
     sc = archimedes.scene(True, part="b")
     other = archimedes.scene(True, part="a")
 
-    def fake(name: str, scene, commit, status="completed"):
+    def fake(name: str, scene, commit, status="completed", as_scene=True):
         d = tmp_path / "shared" / name
         d.mkdir(parents=True)
         (d / "scene.toml").write_text(scenefile.dumps(scene))
-        (d / "run.json").write_text(json.dumps({"status": status, "commit": commit}))
+        (d / "run.json").write_text(json.dumps({"status": status, "commit": commit,
+                                                "validation": {"as_scene": as_scene}}))
         return d
 
     fake("old", sc, "0" * 40)  # another commit: not the same code
     fake("stopped", sc, git_commit(), status="stopped")  # not finished
+    fake("prepared", sc, git_commit(), as_scene=False)  # its state set, or cut short
     fake("a", other, git_commit())
     runner = bm.Runner(tmp_path / "study", shared=[tmp_path / "shared"])
     assert runner._same_scene(other) == tmp_path / "shared" / "a"

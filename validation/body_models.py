@@ -169,7 +169,9 @@ class Runner:
     directory already there is measured as it is. A run directory another process is
     writing is waited for, then measured. ``shared``: folders of other run directories
     (a validation run's ``OUT/runs``); a finished one there of the same resolved scene
-    (scene.toml) at the same commit is measured instead of running the scene again."""
+    (scene.toml) at the same commit, run as its scene alone (``as_scene`` in its run.json:
+    no state set before the first step, not cut short), is measured instead of running the
+    scene again."""
 
     def __init__(self, out: Path, fresh: bool = True, done: set | None = None,
                  shared: list[Path] | tuple = ()):
@@ -190,8 +192,13 @@ class Runner:
             for folder in self.shared:
                 for info in sorted(folder.rglob("run.json")):
                     d = info.parent
-                    if (d / "scene.toml").exists() and _finished(d) and (
-                            run_info(d).get("commit") == commit):
+                    if not ((d / "scene.toml").exists() and _finished(d)):
+                        continue
+                    info = run_info(d)
+                    # the scene's own run (no state set before the first step, not cut
+                    # short), at this commit
+                    if info.get("commit") == commit and info.get("validation", {}).get(
+                            "as_scene"):
                         self._index.setdefault((d / "scene.toml").read_text(), d)
         return self._index.get(scenefile.dumps(sc))
 
