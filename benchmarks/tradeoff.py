@@ -251,7 +251,10 @@ def run(out: Path, quick: bool) -> dict:
     """Sweep every knob of every problem; write ``tradeoff.json`` and ``tradeoff.png`` (and
     a run directory per point under ``out/runs/tradeoff/PROBLEM``)."""
     src = source_fingerprint()
-    wall_cap_s = 20.0 if quick else 240.0
+    # a point's wall-time cap: a safety net for a point that would run for hours, not a
+    # budget; the quick one 60 s (20 s stopped 6 of 8 quick Archimedes points in a run beside
+    # three other busy processes on 2 cores)
+    wall_cap_s = 60.0 if quick else 240.0
     root = Path(out) / "runs" / "tradeoff"
     points, problems, setup = [], {}, {}
     t_start = time.perf_counter()

@@ -45,7 +45,8 @@ def test_tradeoff_quick(tmp_path):
         seen |= set(prob["knobs"])
         cap = data["parameters"]["wall_cap_s"]
         # stopped by the wall-time cap: the machine's speed, not the physics (2 of 8
-        # Archimedes points passed the quick 20 s cap with two other processes on 2 cores)
+        # Archimedes points passed the quick cap, then 20 s, with two other processes on 2
+        # cores, and 6 of 8 with three; the cap is 60 s since)
         capped = [p for p in mine
                   if p["status"] == "stopped: " + tradeoff_points.CAP_MESSAGE.format(cap)]
         for p in capped:  # a slow or busy machine: the alarm stopped it, no error judged
