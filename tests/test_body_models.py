@@ -109,7 +109,7 @@ def test_runner_measures_a_shared_run_of_the_same_scene_at_this_commit(tmp_path)
         d.mkdir(parents=True)
         (d / "scene.toml").write_text(scenefile.dumps(scene))
         (d / "run.json").write_text(json.dumps({"status": status, "commit": commit,
-                                                "validation": {"as_scene": as_scene}}))
+                                                "as_scene": as_scene}))
         return d
 
     fake("old", sc, "0" * 40)  # another commit: not the same code

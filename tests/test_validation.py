@@ -211,6 +211,7 @@ def test_resume_keeps_this_commits_finished_runs_and_reruns_any_other(tmp_path, 
     out = tmp_path / "run"
     first = runs.execute(sc, out, case="x", params={"p": 1})
     assert first.status == "completed" and not first.info.get("already_done")
+    assert runs.run_info(out)["as_scene"] is True  # nothing set before it, not cut short
     try:
         runs.set_resume(True)
         assert runs.resumable(out, {"case": "x", "params": {"p": 1}})

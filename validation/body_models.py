@@ -197,8 +197,7 @@ class Runner:
                     info = run_info(d)
                     # the scene's own run (no state set before the first step, not cut
                     # short), at this commit
-                    if info.get("commit") == commit and info.get("validation", {}).get(
-                            "as_scene"):
+                    if info.get("commit") == commit and info.get("as_scene"):
                         self._index.setdefault((d / "scene.toml").read_text(), d)
         return self._index.get(scenefile.dumps(sc))
 

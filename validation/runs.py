@@ -103,8 +103,8 @@ def execute(scene: Scene, out: Path, *, case: str, params: dict | None = None,
     """
     # as_scene: the run is its scene's alone, from the built state to t_end (what another
     # study may measure in place of the same scene: validation.body_models --runs-from)
-    extra = {"validation": {"case": case, "params": dict(params or {}), **(info or {}),
-                            "as_scene": prepare is None and steps is None}}
+    extra = {"validation": {"case": case, "params": dict(params or {}), **(info or {})},
+             "as_scene": prepare is None and steps is None}
     kw = {"source": f"validation.{case}", "steps": steps, "quiet": True, "extra_info": extra}
     run = None
     if prepare is None and after is None and steps is None and resumable(out, extra["validation"]):
