@@ -12,7 +12,14 @@ from conftest import blob_scene, every_thread_env
 
 import telesph
 from telesph import Simulation, scenes
-from telesph.parallel import BALANCE_PARTS, ParallelKernel, balanced_ranges
+from telesph.parallel import (
+    BALANCE_PARTS,
+    WORK_PHASE_NONWALL,
+    WORK_PHASE_WALL,
+    WORK_SET,
+    ParallelKernel,
+    balanced_ranges,
+)
 from telesph.particles import Particles
 from telesph.shapes import wall_particle_positions
 from telesph.walls import clamp_to_box
@@ -102,7 +109,11 @@ def test_the_runtime_gets_a_short_spin_unless_the_user_chose_a_wait_policy():
     np.ones(7, bool),  # fewer rows than ranges
 ])
 def test_balanced_ranges_cover_every_row_once_with_equal_work(works):
-    b = balanced_ranges(works)
+    b = balanced_ranges(works, works.size, WORK_SET)
+    phase = np.where(works, 0, -1).astype(np.int32)  # working rows as fluid, the rest walls
+    assert np.array_equal(balanced_ranges(phase, works.size, WORK_PHASE_NONWALL), b)
+    walls = balanced_ranges(phase, works.size, WORK_PHASE_WALL)
+    assert np.array_equal(walls, balanced_ranges(~works, works.size, WORK_SET))
     assert b.size == BALANCE_PARTS + 1 and b[0] == 0 and b[-1] == works.size
     assert np.all(np.diff(b) >= 0)  # consecutive, so every row lies in exactly one range
     per = np.add.reduceat(np.r_[works, False].astype(int), b[:-1]) * (np.diff(b) > 0)

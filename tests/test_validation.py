@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import QUICK_CASES
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -73,7 +74,7 @@ def test_validation_quick(quick_validation):
     assert r.returncode in (0, 1), r.stderr[-3000:]
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["quick"] is True and "machine" in summary and "commit" in summary
-    for case in ("damped_spring", "hydrostatic", "archimedes", "penetration"):
+    for case in QUICK_CASES:
         assert (tmp_path / f"{case}.png").stat().st_size > 0
         data = json.loads((tmp_path / f"{case}.json").read_text())
         assert data["wall_s"] > 0
@@ -81,7 +82,7 @@ def test_validation_quick(quick_validation):
     # every run went through a run directory, and measuring them again gives the same checks
     from validation.__main__ import CASES
 
-    for case in ("damped_spring", "hydrostatic", "archimedes", "penetration"):
+    for case in QUICK_CASES:
         module = CASES[case]
         for name, _ in module.runs(True):
             info = json.loads((tmp_path / "runs" / case / name / "run.json").read_text())

@@ -27,7 +27,7 @@ import numpy as np
 from numba import njit, prange
 
 from .kernels import grad_over_r_and_laplacian, w_density
-from .parallel import balanced_ranges, parallel_kernel
+from .parallel import WORK_PHASE_NONWALL, WORK_PHASE_WALL, balanced_ranges, parallel_kernel
 
 # solver.density, material.eos, solver.pressure_force: the names the kernels branch on
 DENSITY_MASS, DENSITY_VOLUME = 0, 1
@@ -47,7 +47,7 @@ def density(x, m, vol, phase, n, nb_start, nb_index, kc, mode, rho):
     with V the rest volumes ``vol`` (m^d).
     """
     w0 = w_density(0.0, kc)
-    ranges = balanced_ranges(phase[:n] >= 0)
+    ranges = balanced_ranges(phase, n, WORK_PHASE_NONWALL)
     for t in prange(ranges.size - 1):
         for i in range(ranges[t], ranges[t + 1]):
             if phase[i] < 0:
@@ -123,7 +123,7 @@ def wall_pressure(x, rho, p, rho0, phase, n, nb_start, nb_index, kc, g, eos, sti
     (or without a neighbour list) gets p_w = 0, rho_w = rho0. The kernel is
     the density kernel W; ``g`` is the gravity (3,) m/s^2.
     """
-    ranges = balanced_ranges(phase[:n] < 0)
+    ranges = balanced_ranges(phase, n, WORK_PHASE_WALL)
     for t in prange(ranges.size - 1):
         for i in range(ranges[t], ranges[t + 1]):
             if phase[i] >= 0:
@@ -173,7 +173,7 @@ def pressure_viscosity_acceleration(x, v, m, rho, p, p_bb, phase, n, nb_start, n
         q_bb[i] = p_bb[i] / rr
     eps2 = (1e-9 * kc[1]) ** 2
     av_eps = 0.01 * kc[1] * kc[1]
-    ranges = balanced_ranges(phase[:n] >= 0)
+    ranges = balanced_ranges(phase, n, WORK_PHASE_NONWALL)
     for t in prange(ranges.size - 1):
         for i in range(ranges[t], ranges[t + 1]):
             a[i, 0] = 0.0

@@ -28,7 +28,7 @@ import numpy as np
 from numba import prange
 
 from .kernels import w_density
-from .parallel import balanced_ranges, parallel_kernel, serial_kernel
+from .parallel import WORK_SET, balanced_ranges, parallel_kernel, serial_kernel
 
 MAX_CELLS = 1 << 26  # cells of one grid (its cell-start array: 8 B a cell)
 
@@ -99,7 +99,7 @@ def _scan_neighbours(x, n, cell, dims, reach, start, order, active, gather, h2, 
     """
     nx, ny, nz = dims[0], dims[1], dims[2]
     w0 = w_density(0.0, kc)
-    ranges = balanced_ranges(active[:n])
+    ranges = balanced_ranges(active, n, WORK_SET)
     for t in prange(ranges.size - 1):
         for i in range(ranges[t], ranges[t + 1]):
             k = 0
@@ -160,7 +160,7 @@ def max_displacement2(x, x_ref, n):
 @parallel_kernel
 def _compact(n, cap, nb_start, padded, active, nb_index):
     """Copy each active particle's neighbours from its padded row to its CSR range."""
-    ranges = balanced_ranges(active[:n])
+    ranges = balanced_ranges(active, n, WORK_SET)
     for t in prange(ranges.size - 1):
         for i in range(ranges[t], ranges[t + 1]):
             if not active[i]:

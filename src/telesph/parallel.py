@@ -137,11 +137,26 @@ def serial_kernel(fn: Callable):
 BALANCE_PARTS = 240
 
 
+# which rows a balanced loop counts as working (balanced_ranges' ``which``)
+WORK_SET, WORK_PHASE_NONWALL, WORK_PHASE_WALL = 0, 1, 2
+
+
+@numba.njit(inline="always", cache=True)
+def _works(key, i, which) -> int:
+    if which == WORK_SET:
+        return 1 if key[i] else 0
+    if which == WORK_PHASE_NONWALL:
+        return 1 if key[i] >= 0 else 0
+    return 1 if key[i] < 0 else 0
+
+
 @numba.njit(cache=True)
-def balanced_ranges(works):
+def balanced_ranges(key, n, which):
     """Cut rows [0, n) into :data:`BALANCE_PARTS` consecutive ranges, each holding about
-    the same number of rows whose ``works`` (bool, (n,)) is set. Returns the bounds
-    (BALANCE_PARTS + 1,) int64: range t is rows bounds[t] to bounds[t + 1].
+    the same number of working rows: rows with ``key`` set (``which`` = WORK_SET, a bool
+    mask), or, with ``key`` the phase, the non-wall rows (WORK_PHASE_NONWALL) or the wall
+    rows (WORK_PHASE_WALL). Returns the bounds (BALANCE_PARTS + 1,) int64: range t is rows
+    bounds[t] to bounds[t + 1].
 
     ``prange`` splits its range into equal slices; the wall particles, sorted in
     among the fluid by cell, skip most of the work of a fluid kernel (and the
@@ -151,11 +166,10 @@ def balanced_ranges(works):
     every row is computed as before, so results are bitwise unchanged. prange
     hands each thread an equal run of consecutive ranges: equal work.
     """
-    n = works.size
     parts = BALANCE_PARTS
     total = 0
     for i in range(n):
-        total += works[i]
+        total += _works(key, i, which)
     bounds = np.full(parts + 1, n, dtype=np.int64)
     bounds[0] = 0
     k = 1
@@ -163,7 +177,7 @@ def balanced_ranges(works):
     for i in range(n):
         if k >= parts:
             break
-        seen += works[i]
+        seen += _works(key, i, which)
         while k < parts and seen * parts >= k * total:
             bounds[k] = i + 1
             k += 1
