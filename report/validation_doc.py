@@ -17,6 +17,7 @@ from .common import DOCS, GENERATED, ROOT, fmt, load, provenance_line, rel, shor
 
 OUT = ROOT / "validation" / "output"
 QUICK_PATH = quick_rules.PATH
+SIZE_PATH = OUT / "archimedes_size.json"
 STUDIES = (("body_models.md", "the body-model study: which telescopic-body model is the "
             "default, and why"), ("defaults.md", "the fluid-defaults study: which fluid "
                                    "keys are the defaults, and why"))
@@ -74,6 +75,7 @@ def markdown(out: Path = OUT, docs: Path = DOCS) -> str:
             for text, metrics in why.items():
                 lines += [f"- {', '.join(metrics)}: {text}"]
             lines += [""]
+    lines += size_study(docs)
     lines += quick_tolerances(docs)
     lines += ["## Studies", ""] + [f"- [{f}]({f}): {what}." for f, what in STUDIES] + [""]
     return "\n".join(lines)
@@ -98,6 +100,29 @@ def quick_tolerances(docs: Path = DOCS, path: Path = QUICK_PATH) -> list[str]:
             for metric, e in data["checks"].items()]
     return lines + table(["check", "full run, error by spacing", "order p", "full tolerance",
                           "quick tolerance"], rows) + [""]
+
+
+def size_study(docs: Path = DOCS, path: Path = SIZE_PATH) -> list[str]:
+    """The section on Archimedes (a) against the pinned box's size, from ``path``
+    (``python -m validation._archimedes_size``; none when it is absent)."""
+    if not path.exists():
+        return []
+    data = load(path)
+    lines = ["## Archimedes (a) against the box's size", "",
+             "`python -m validation._archimedes_size` runs part (a) of the archimedes case "
+             "(the shipped body model, the full duration) for pinned boxes of several sides "
+             "and splits the fluid force on the box at the run's last state into what the "
+             "box particles' own pressure gives, what the fluid's pressure gives and the "
+             f"viscous part (over rho0 g V). Results: [`{path.name}`]({rel(path, docs)}), "
+             f"{provenance_line(data)}.", ""]
+    rows = [[f"`{short(r.get('commit'))}`", f"{r['dim']}D", f"{r['side']:g} l",
+             fmt(r["ratio"]), fmt(r["stderr"]),
+             fmt(r["terms"]["body_term"]), fmt(r["terms"]["fluid_term"]),
+             fmt(r["terms"]["viscous"]), fmt(r["terms"]["outer_layer_p_over_hydrostatic"]),
+             fmt(r["particles"])] for r in data["rows"]]
+    return lines + table(["run at", "dim", "side", "force / rho0 g V", "standard error",
+                          "body term", "fluid term", "viscous", "outer layer p / hydrostatic",
+                          "particles"], rows) + [""]
 
 
 def generate(out: Path = OUT, docs: Path = DOCS) -> str:

@@ -1,11 +1,13 @@
-"""``python -m validation._archimedes_size [--out DIR] [--runs DIM:SIDE ...] [--measure]``:
+"""``python -m validation._archimedes_size [--out DIR] [--runs DIM:SIDE ...] [--resume]
+[--measure]``:
 Archimedes (a) against the pinned box's size, and where its fluid force comes from.
 
 Part (a) of :mod:`validation.archimedes` (a pinned box of specific gravity 0.5 at
 mid-depth, the shipped body model, its full duration and averaging window) for boxes of
 several sides (:data:`RUNS`: ``DIM:SIDE`` in fluid spacings l). Each run goes into
-``DIR/runs/archimedes_size/aDIMd_SIDE`` through :func:`validation.runs.execute` (a stopped
-run continues from its checkpoint) and is measured with
+``DIR/runs/archimedes_size/aDIMd_SIDE`` through :func:`validation.runs.execute` (with
+``--resume``, a run stopped at this commit continues from its checkpoint, a finished one
+is kept) and is measured with
 :func:`validation.archimedes.fixed_force`. At the run's last state the vertical fluid
 force on the box is split (:func:`decompose`) into
 
@@ -18,7 +20,8 @@ force on the box is split (:func:`decompose`) into
 all over rho0 g V, with the box's outer layer's pressure over the hydrostatic pressure
 at its height (fitted on the fluid away from the box). Not part of the suite: a 3D run
 takes an hour or more on 2 cores. Results: ``DIR/archimedes_size.json`` (commit,
-machine, one row per finished run); ``--measure`` only measures what is finished.
+machine, one row per finished run with the commit it ran at); ``--measure`` only
+measures what is finished.
 """
 
 from __future__ import annotations
@@ -32,7 +35,7 @@ import numpy as np
 
 from . import archimedes
 from .common import provenance_block, write_json
-from .runs import execute
+from .runs import execute, run_info, set_resume
 
 NAME = "archimedes_size"
 DEFAULT_OUT = Path(__file__).resolve().parent / "output"
@@ -113,12 +116,12 @@ def measure(out: Path, runs) -> list[dict]:
         path = run_dir(out, dim, side)
         if not (path / "run.json").exists():
             continue
-        from .runs import run_info
-
-        if run_info(path).get("status") != "completed":
+        info = run_info(path)
+        if info.get("status") != "completed":
             continue
         r = archimedes.fixed_force(path, quick=False)
-        rows.append({"dim": dim, "side": side, "ratio": r["ratio"], "stderr": r["stderr"],
+        rows.append({"dim": dim, "side": side, "commit": info.get("commit"),
+                     "ratio": r["ratio"], "stderr": r["stderr"],
                      "particles": r["particles"], "steps": r["steps"], "wall_s": r["wall_s"],
                      "terms": decompose(path)})
         t = rows[-1]["terms"]
@@ -134,8 +137,11 @@ def main(argv: list[str]) -> int:
                                  description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT)
     ap.add_argument("--runs", nargs="+", default=list(RUNS), metavar="DIM:SIDE")
+    ap.add_argument("--resume", action="store_true",
+                    help="continue the runs a stopped study of this commit left")
     ap.add_argument("--measure", action="store_true", help="measure finished runs only")
     args = ap.parse_args(argv)
+    set_resume(args.resume)
     runs = [parse_run(r) for r in args.runs]
     if not args.measure:
         for dim, side in runs:
