@@ -115,7 +115,8 @@ def size_study(docs: Path = DOCS, path: Path = SIZE_PATH) -> list[str]:
              "box particles' own pressure gives, what the fluid's pressure gives and the "
              f"viscous part (over rho0 g V). Results: [`{path.name}`]({rel(path, docs)}), "
              f"{provenance_line(data)}.", ""]
-    rows = [[f"`{short(r.get('commit'))}`", f"{r['dim']}D", f"{r['side']:g} l",
+    rows = [[f"`{short(r.get('commit'))}` ({r.get('source', '?')})", f"{r['dim']}D",
+             f"{r['side']:g} l",
              fmt(r["ratio"]), fmt(r["stderr"]),
              fmt(r["terms"]["body_term"]), fmt(r["terms"]["fluid_term"]),
              fmt(r["terms"]["viscous"]), fmt(r["terms"]["outer_layer_p_over_hydrostatic"]),

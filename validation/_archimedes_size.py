@@ -12,16 +12,19 @@ is kept) and is measured with
 force on the box is split (:func:`decompose`) into
 
 - ``body_term``: what the box particles' own pressure gives (the p_i / rho_i^2 half of
-  each body-fluid pair of the consistent pressure force; its rows' fluid pressures set
-  to 0),
-- ``fluid_term``: what the fluid's pressure gives (the p_j / rho_j^2 half),
+  each body-fluid pair of the consistent pressure force: the fluid's pressures set to 0),
+- ``fluid_term``: what the fluid's pressure gives (the p_j / rho_j^2 half: the box's
+  pressures set to 0); the force is linear in the pressures, so the two add up to
+  ``pressure``, the pressure force alone,
 - ``viscous``: the viscosity and artificial viscosity,
 
 all over rho0 g V, with the box's outer layer's pressure over the hydrostatic pressure
 at its height (fitted on the fluid away from the box). Not part of the suite: a 3D run
 takes an hour or more on 2 cores. Results: ``DIR/archimedes_size.json`` (commit,
 machine, one row per finished run with the commit it ran at); ``--measure`` only
-measures what is finished.
+measures what is finished. A finished run directory of the same scene made by another
+study may be put in a run's place (each row records the commit and the module that made
+its run).
 """
 
 from __future__ import annotations
@@ -39,7 +42,7 @@ from .runs import execute, run_info, set_resume
 
 NAME = "archimedes_size"
 DEFAULT_OUT = Path(__file__).resolve().parent / "output"
-RUNS = ("2:4", "2:6", "2:8", "2:10", "2:16", "2:24", "3:3", "3:4", "3:6", "3:8")
+RUNS = ("2:4", "2:6", "2:8", "2:10", "2:16", "2:24", "3:3", "3:6", "3:8")
 
 
 def parse_run(text: str) -> tuple[int, float]:
@@ -90,12 +93,13 @@ def decompose(path: Path) -> dict:
 
     total = force(A["p"], k.mu, k.av)
     pressure = force(A["p"], 0.0, 0.0)
-    p_body = A["p"].copy()
+    p_body, p_fluid = A["p"].copy(), A["p"].copy()
     p_body[:n][phase == 0] = 0.0
+    p_fluid[:n][body] = 0.0
     x = A["x"][:n, :dim]
     centre = x[body].mean(axis=0)
     away = (phase == 0) & (np.max(np.abs(x[:, :dim - 1] - centre[:dim - 1]), axis=1)
-                           > side / 2 + 3 * sc.spacing)
+                           > side / 2 + 2 * sc.spacing)
     z = x[:, -1]
     mid = away & (z > 2 * sc.spacing) & (z < z[away].max() - 2 * sc.spacing)
     slope, icpt = np.polyfit(z[mid], A["p"][:n][mid], 1)
@@ -103,8 +107,9 @@ def decompose(path: Path) -> dict:
     inward = np.min(np.minimum(x[body] - lo, hi - x[body]), axis=1)
     outer = inward < b.spacing
     hydro = slope * x[body][outer, -1] + icpt
-    return {"t": sim.t, "total": total, "body_term": force(p_body, 0.0, 0.0),
-            "fluid_term": pressure - force(p_body, 0.0, 0.0), "viscous": total - pressure,
+    return {"t": sim.t, "total": total, "pressure": pressure,
+            "body_term": force(p_body, 0.0, 0.0), "fluid_term": force(p_fluid, 0.0, 0.0),
+            "viscous": total - pressure,
             "gradient_over_rho0_g": float(-slope / (archimedes.RHO0 * archimedes.G)),
             "outer_layer_p_over_hydrostatic": float(np.mean(A["p"][:n][body][outer] / hydro))}
 
@@ -121,6 +126,7 @@ def measure(out: Path, runs) -> list[dict]:
             continue
         r = archimedes.fixed_force(path, quick=False)
         rows.append({"dim": dim, "side": side, "commit": info.get("commit"),
+                     "source": info.get("source"),
                      "ratio": r["ratio"], "stderr": r["stderr"],
                      "particles": r["particles"], "steps": r["steps"], "wall_s": r["wall_s"],
                      "terms": decompose(path)})
