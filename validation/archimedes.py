@@ -36,8 +36,8 @@ summation, with the shipped body model, L^dens ``rest_volume_hybrid``).
     rest_volume_hybrid and off), body-body pressure off and on (literal only with it on: without
     it, it is body_fluid bit for bit, and the scene check refuses it).
     Target |s_measured - s*| <= 0.03.
-(a) and (b) also run in 3D (both densities; ``--quick``: volume only): a pinned 6 l cube
-    in an 18 l x 18 l tank 15 l deep, over 40 s, and a free box 8 l high, 12 l x 12 l in
+(a) and (b) also run in 3D (both densities; ``--quick``: volume only): a pinned 8 l cube
+    in a 24 l x 24 l tank 20 l deep, over 40 s, and a free box 8 l high, 12 l x 12 l in
     plan, in a tank 6 l wider on each side and 12 l deep, over 24 s; the springs' damper is
     500 N s/m (:data:`DAMPER`), the sizes and times in :data:`SIZE` and :data:`T_END`.
 
@@ -76,15 +76,13 @@ DENSITIES = ("mass", "volume")
 
 # Why a check misses (metric prefix -> reason), carried into docs/validation.md.
 MISSES = {
-    "(a) volume": "the quick mode's 4 l box in a 5 s run: the tank is still settling, and "
-    "the artificial viscosity's drag of the settling fluid pulls the pinned box down (the "
-    "full case's 10 l box over 20 s meets the target).",
-    "(a) 3D volume": "in the quick mode's 3 l cube over 4 s the 3D tank is still settling, "
-    "as in 2D (a 20 s full run was still rising at its end, which is why the full run is "
-    "40 s: see T_END); over the full run's last 12 s the force is flat and still low, and "
-    "the cube (6 l) is coarse: in 2D the deficit falls with the box's size (the quick 4 l "
-    "box against the full 10 l one). A 3D size study (10-12 l cubes, over an hour a run "
-    "on 2 cores) has not been run.",
+    "(a) volume": "the quick mode's 4 l box is too small and its 5 s too short: the fluid "
+    "force on a pinned box falls short of rho0 g V on small boxes even when the tank has "
+    "settled, by less the larger the box (the size study, 'Archimedes (a) against the box's "
+    "size' below), and the artificial viscosity's drag of the still-settling fluid pulls the "
+    "box down.",
+    "(a) 3D volume": "the quick mode's 3 l cube over 4 s: too small (a settled 3 l cube falls "
+    "short too: the size study below) and the 3D tank is still settling.",
     "(a) 3D mass": "mass summation buoys too much, as in 2D (see (a) mass).",
     "(b) 3D mass": "mass summation floats the box too high, as in 2D.",
     "(a) mass": "mass summation (the paper's) buoys too much: a body particle's mass "
@@ -136,9 +134,14 @@ FRAMES = {"a": (0.008, ("acceleration", "mass", "phase")), "b": (0.02, ("phase",
           "c": (0.05, ("phase",))}
 # (--quick, full) per part and dimension: simulated time (s), the box's side (a, c) or
 # height (b) (m), the averaging window at the end (s). 3D is cut to what 2 cores run in
-# a quarter of an hour a run: a 6 l cube in (a); in (b) an 8 l high box (a draft of 4 l;
+# an hour or two a run: an 8 l cube in (a); in (b) an 8 l high box (a draft of 4 l;
 # 2D resolved it by 6 l, but a 12 l box is 4 times the particles), 1.5 times as wide
 # (upright needs > 1.22), in a tank 6 l wider on each side and 1.5 heights deep.
+# (a) in 3D was a 6 l cube until the size study (python -m validation._archimedes_size,
+# its table in docs/validation.md): the force on a pinned box falls short by less the
+# larger the box, in 2D and in 3D, and the 6 l cube missed the 5 % (its row is kept in
+# validation/output/archimedes_size.json); an 8 l cube is the smallest side it ran that
+# meets it.
 # 3D (a) ran 20 s first: the force over the last 12 s was 0.884 (volume summation, the
 # hybrid) and 1.056 (mass, body_fluid) of rho0 g V, both still rising (by 0.009 and 0.004
 # per 2 s at the end, as the mean density error still fell): the 3D tank settles slower
@@ -146,7 +149,7 @@ FRAMES = {"a": (0.008, ("acceleration", "mass", "phase")), "b": (0.02, ("phase",
 T_END = {("a", 2): (5.0, 20.0), ("b", 2): (10.0, 45.0), ("c", 2): (6.0, 8.0),
          ("a", 3): (4.0, 40.0), ("b", 3): (5.0, 24.0)}
 SIZE = {("a", 2): (4.0, 10.0), ("b", 2): (4.0, 12.0), ("c", 2): (4.0, 6.0),
-        ("a", 3): (3.0, 6.0), ("b", 3): (4.0, 8.0)}
+        ("a", 3): (3.0, 8.0), ("b", 3): (4.0, 8.0)}
 WINDOW = {("a", 2): (2.0, 12.0), ("b", 2): (3.0, 22.0), ("c", 2): (5.0, 5.0),
           ("a", 3): (2.0, 12.0), ("b", 3): (2.0, 12.0)}
 WIDTH_OVER_HEIGHT = {2: 2.0, 3: 1.5}  # part (b)'s box

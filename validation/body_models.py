@@ -14,7 +14,7 @@ its run directories alone:
 - ``archimedes``: ``validation.archimedes`` parts (a) buoyant force on a pinned box and (b)
   draft of a floating box, within :data:`ARCH_TOL` of Archimedes; (c) the sink threshold of
   the contracted box within :data:`SINK_TOL` of sqrt(0.7), all 2D.
-- ``archimedes_3d``: parts (a) and (b) in 3D (a 6 l cube; an 8 l high box 1.5 times as
+- ``archimedes_3d``: parts (a) and (b) in 3D (an 8 l cube; an 8 l high box 1.5 times as
   wide), the same targets.
 - ``penetration``: every setting of ``validation.penetration`` (floor at -80 m), the model
   and its baseline, which differs from it in ``body.ldens = "off"`` alone. Targets: at most
