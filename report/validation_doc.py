@@ -120,10 +120,10 @@ def size_study(docs: Path = DOCS, path: Path = SIZE_PATH) -> list[str]:
              fmt(r["ratio"]), fmt(r["stderr"]),
              fmt(r["terms"]["body_term"]), fmt(r["terms"]["fluid_term"]),
              fmt(r["terms"]["viscous"]), fmt(r["terms"]["outer_layer_p_over_hydrostatic"]),
-             fmt(r["particles"])] for r in data["rows"]]
+             fmt(r["particles"]), fmt(r["wall_s"], 3)] for r in data["rows"]]
     return lines + table(["run at", "dim", "side", "force / rho0 g V", "standard error",
                           "body term", "fluid term", "viscous", "outer layer p / hydrostatic",
-                          "particles"], rows) + [""]
+                          "particles", "wall time (s)"], rows) + [""]
 
 
 def generate(out: Path = OUT, docs: Path = DOCS) -> str:
