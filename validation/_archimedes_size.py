@@ -46,7 +46,7 @@ RUNS = ("2:4", "2:6", "2:8", "2:10", "2:16", "2:24", "3:3", "3:6", "3:8")
 
 
 def parse_run(text: str) -> tuple[int, float]:
-    """``"DIM:SIDE"`` -> (dim, side in m); dim 2 or 3."""
+    """``"DIM:SIDE"`` -> (dim, side in m: the case's fluid spacing l is 1 m); dim 2 or 3."""
     try:
         dim, side = text.split(":")
         dim, side = int(dim), float(side)
@@ -58,6 +58,7 @@ def parse_run(text: str) -> tuple[int, float]:
 
 
 def run_dir(out: Path, dim: int, side: float) -> Path:
+    """The run directory of one box under ``out``."""
     return Path(out) / "runs" / NAME / f"a{dim}d_{side:g}"
 
 
