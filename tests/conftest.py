@@ -87,7 +87,6 @@ def every_thread_env() -> dict[str, str]:
 # two xdist workers the long ones then run side by side instead of one worker finishing them
 # alone at the end. Measured with --durations (NUMBA_NUM_THREADS=1, beside 2 busy processes).
 LONGEST = ("test_body_models.py::test_quick_study", "test_validation.py::test_validation_quick",
-           "test_reliability.py::test_kernels_from_the_disk_cache",
            "test_reliability.py::test_bounds_checked_pass", "test_benchmarks_tradeoff.py::",
            "test_benchmarks.py::test_throughput_quick", "test_shipped_scenes.py::",
            "test_defaults.py::test_quick_study", "test_benchmarks.py::")

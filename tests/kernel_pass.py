@@ -7,15 +7,14 @@ neighbour skin; each threaded and serial) for a few steps through
 :class:`telesph.runner.Run` (so diagnostics, frames, checkpoints and a
 resume are exercised too), and records for each case its status, a hash of
 its final checkpoint and how many kernels this process compiled or loaded
-from numba's disk cache. Two tests use it:
-
-- the bounds-checked pass: a process started with ``NUMBA_BOUNDSCHECK=1``
-  (numba checks no bounds by default, so an out-of-bounds index corrupts
-  memory silently); its kernels go to their own cache folder, since
-  :mod:`telesph.numba_cache` keys the folder by the flag;
-- cached equals compiled: two processes on one fresh cache folder, the
-  first compiling every kernel, the second loading them all from disk, must
-  end every case bitwise equal.
+from numba's disk cache. One test uses it
+(``test_reliability.py::test_bounds_checked_pass_and_its_cached_kernels_run_bitwise_as_compiled``):
+two processes started with ``NUMBA_BOUNDSCHECK=1`` (numba checks no bounds by
+default, so an out-of-bounds index corrupts memory silently) on one fresh
+cache folder, the first compiling every kernel, the second loading them all
+from disk, must complete every case and end every case bitwise equal; the
+flag keys the cache folder (:mod:`telesph.numba_cache`), so these kernels
+never mix with the production build's.
 
     [NUMBA_BOUNDSCHECK=1] python tests/kernel_pass.py OUT.json [--only SUBSTRING]
 

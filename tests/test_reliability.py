@@ -10,8 +10,8 @@ an attempted allocation would fail the test), mesh files meshio cannot read,
 output folders that cannot be written, infinite end times, SIGTERM at any
 moment followed by ``--resume`` (bitwise equal to an uninterrupted run), and
 damaged checkpoints skipped on resume. The slow cases: the scene fuzzer
-(200 mutants), the bounds-checked kernel pass, and kernels loaded from the
-disk cache against kernels compiled in the process.
+(200 mutants) and the bounds-checked kernel pass, whose kernels loaded from the
+disk cache must run bitwise as they did compiled.
 """
 
 from __future__ import annotations
@@ -554,18 +554,18 @@ def _kernel_pass(out: Path, env: dict, only: str = "") -> dict:
 
 
 @pytest.mark.slow
-def test_bounds_checked_pass_over_every_scene_and_option(tmp_path):
-    report = _kernel_pass(tmp_path / "pass.json", {"NUMBA_BOUNDSCHECK": "1"})
-    assert report["boundscheck"] and report["cache_dir"].endswith("-boundscheck")
-    assert len(report["cases"]) >= 100
-
-
-@pytest.mark.slow
-def test_kernels_from_the_disk_cache_run_bitwise_as_compiled(tmp_path):
-    env = {"NUMBA_CACHE_DIR": str(tmp_path / "cache")}
-    env_clean = {**env, "NUMBA_BOUNDSCHECK": "0"}
-    compiled = _kernel_pass(tmp_path / "compiled.json", env_clean)
-    cached = _kernel_pass(tmp_path / "cached.json", env_clean)
+def test_bounds_checked_pass_and_its_cached_kernels_run_bitwise_as_compiled(tmp_path):
+    """Every scene and option with numba's bounds checks on, twice on one fresh cache
+    folder: the first process compiles every kernel, the second loads them all from disk,
+    and every case ends bitwise equal. (The cache test ran on the production build in a
+    pass of its own until it was folded in here, to save one cold compilation of every
+    kernel, about 3 minutes: the flag changes which folder the kernels go to and adds
+    index checks, not how numba stores and loads them.)"""
+    env = {"NUMBA_CACHE_DIR": str(tmp_path / "cache"), "NUMBA_BOUNDSCHECK": "1"}
+    compiled = _kernel_pass(tmp_path / "compiled.json", env)
+    assert compiled["boundscheck"] and compiled["cache_dir"].endswith("-boundscheck")
+    assert len(compiled["cases"]) >= 100
+    cached = _kernel_pass(tmp_path / "cached.json", env)
     assert compiled["cache"]["misses"] > 50 and compiled["cache"]["hits"] == 0
     assert cached["cache"]["misses"] == 0 and cached["cache"]["hits"] > 50
     a = {c["case"]: c["state_sha256"] for c in compiled["cases"]}
