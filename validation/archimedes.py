@@ -142,10 +142,11 @@ FRAMES = {"a": (0.008, ("acceleration", "mass", "phase")), "b": (0.02, ("phase",
 # larger the box, in 2D and in 3D, and the 6 l cube missed the 5 % (its row is kept in
 # validation/output/archimedes_size.json); an 8 l cube is the smallest side it ran that
 # meets it.
-# 3D (a) ran 20 s first: the force over the last 12 s was 0.884 (volume summation, the
-# hybrid) and 1.056 (mass, body_fluid) of rho0 g V, both still rising (by 0.009 and 0.004
-# per 2 s at the end, as the mean density error still fell): the 3D tank settles slower
-# than the 2D one, so it runs 40 s.
+# 3D (a), on the 6 l cube, ran 20 s first: the force over the last 12 s was 0.884 (volume
+# summation, the hybrid) and 1.056 (mass, body_fluid) of rho0 g V, both still rising (by
+# 0.009 and 0.004 per 2 s at the end, as the mean density error still fell): the 3D tank
+# settles slower than the 2D one, so it runs 40 s (the 8 l cube's force still rose by
+# 0.0014 per 2 s at 28-30 s; its last 12 s give the check).
 T_END = {("a", 2): (5.0, 20.0), ("b", 2): (10.0, 45.0), ("c", 2): (6.0, 8.0),
          ("a", 3): (4.0, 40.0), ("b", 3): (5.0, 24.0)}
 SIZE = {("a", 2): (4.0, 10.0), ("b", 2): (4.0, 12.0), ("c", 2): (4.0, 6.0),

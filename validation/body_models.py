@@ -190,8 +190,8 @@ class Runner:
             commit = git_commit()
             self._index = {}
             for folder in self.shared:
-                for info in sorted(folder.rglob("run.json")):
-                    d = info.parent
+                for record in sorted(folder.rglob("run.json")):
+                    d = record.parent
                     if not ((d / "scene.toml").exists() and _finished(d)):
                         continue
                     info = run_info(d)
