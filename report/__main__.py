@@ -1,10 +1,13 @@
-"""``python -m report [all|docs|check] [--quick] [--out DIR] [--resume]``.
+"""``python -m report [all|docs|check] [--quick] [--out DIR] [--resume] [--jobs N]``.
 
 - ``all`` (default): regenerate every result at the current commit, then the documents:
   ``python -m validation`` (every case), ``python -m validation.quick_tolerances`` (the
   quick mode's tolerances, from the full runs), ``python -m validation.defaults``,
   ``python -m validation.body_models``, ``python -m paper_figures all`` and
   ``python -m benchmarks all``, each in its own process, in that order; then ``docs``.
+  The body-model study measures the validation's run directories of the same scenes
+  instead of running them again (``--runs-from``); ``--jobs N`` runs the validation's
+  simulations N at a time (``python -m validation --jobs``).
   With ``--quick`` (the tests' coarse versions) the results and documents go to ``--out``
   (default: a fresh temporary folder), never over the committed ones.
 - ``docs``: write ``docs/validation.md``, ``docs/paper_figures.md``,
@@ -27,6 +30,8 @@ from pathlib import Path
 from . import figures_doc, performance_doc, readme, studies_doc, validation_doc
 from .common import DOCS, ROOT
 
+VALIDATION_OUT = ROOT / "validation" / "output"  # where the full validation writes
+
 DOCUMENTS = {"validation.md": validation_doc.generate, "paper_figures.md": figures_doc.generate,
              "performance.md": performance_doc.generate, "defaults.md": studies_doc.defaults_page,
              "body_models.md": studies_doc.body_models_page}
@@ -35,9 +40,11 @@ SOURCES = {"validation.md": "validation", "paper_figures.md": "paper_figures",
            "body_models.md": "validation"}  # a --quick run's subfolders of --out
 
 
-def commands(quick: bool, out: Path | None, resume: bool = False) -> list[list[str]]:
+def commands(quick: bool, out: Path | None, resume: bool = False,
+             jobs: int = 1) -> list[list[str]]:
     """The command lines that regenerate every result, in order (``resume``: the
-    validation and its two studies continue a stopped run of this commit, ``--resume``)."""
+    validation and its two studies continue a stopped run of this commit, ``--resume``;
+    ``jobs``: the validation's simulations at once)."""
     q = ["--quick"] if quick else []
 
     def to(sub: str) -> list[str]:
@@ -45,9 +52,11 @@ def commands(quick: bool, out: Path | None, resume: bool = False) -> list[list[s
 
     derive = [] if quick else [["-m", "validation.quick_tolerances"]]  # from the full runs
     again = ["--resume"] if resume else []
-    return [["-m", "validation", *q, *again, *to("validation")], *derive,
+    pool = ["--jobs", str(jobs)] if jobs > 1 else []
+    shared = ["--runs-from", str((out / "validation" if out else VALIDATION_OUT) / "runs")]
+    return [["-m", "validation", *q, *again, *pool, *to("validation")], *derive,
             ["-m", "validation.defaults", *q, *again, *to("validation")],
-            ["-m", "validation.body_models", *q, *again, *to("validation")],
+            ["-m", "validation.body_models", *q, *again, *shared, *to("validation")],
             ["-m", "paper_figures", "all", *q, *to("paper_figures")],
             ["-m", "benchmarks", "all", *q, *to("benchmarks")]]
 
@@ -92,6 +101,8 @@ def main(argv: list[str] | None = None) -> int:
                         "two studies keep what a stopped run of this commit finished "
                         "(python -m validation --resume); paper figures and benchmarks run "
                         "again")
+    parser.add_argument("--jobs", type=int, default=1, metavar="N", help="all: the "
+                        "validation's simulations N at a time (python -m validation --jobs)")
     args = parser.parse_args(argv)
     if args.what == "check":
         bad = stale()
@@ -105,7 +116,7 @@ def main(argv: list[str] | None = None) -> int:
             out = Path(tempfile.mkdtemp(prefix="telesph-report-"))
         if out is not None and not args.quick:
             parser.error("--out is for --quick; the full results go where they are committed")
-        for cmd in commands(args.quick, out, args.resume):
+        for cmd in commands(args.quick, out, args.resume, args.jobs):
             print("==", "python", " ".join(cmd), flush=True)
             rc = subprocess.call([sys.executable, *cmd], cwd=ROOT)
             if rc not in (0, 1):  # 1: a check missed, which the documents show

@@ -53,6 +53,10 @@ def markdown(out: Path = OUT, docs: Path = DOCS) -> str:
                      fmt(c.get("particles"))])
     lines += table(["case", "commit", "date", "pass", "miss", "wall time (s)",
                     "particles (all runs)"], rows) + [""]
+    jobs = max((c.get("jobs") or 1 for c in cases.values()), default=1)
+    if jobs > 1:
+        lines += [f"The runs went {jobs} at a time (`--jobs {jobs}`): a case's wall time is "
+                  "the sum of its runs' wall times, each on its share of the cores.", ""]
     for name, c in cases.items():
         module = CASES[name]
         doc = (module.__doc__ or "").strip().split("\n\n")[0].replace("\n", " ")

@@ -76,6 +76,11 @@ def test_regenerate_commands_cover_every_package():
     again = report.commands(False, None, resume=True)
     assert [c[1] for c in again if "--resume" in c] == [
         "validation", "validation.defaults", "validation.body_models"]
+    quick = {c[1]: c for c in report.commands(True, ROOT / "x", jobs=2)}
+    assert quick["validation"][quick["validation"].index("--jobs") + 1] == "2"
+    study = quick["validation.body_models"]  # measures the validation's runs of its scenes
+    assert study[study.index("--runs-from") + 1] == str(ROOT / "x" / "validation" / "runs")
+    assert "--jobs" not in full and all("--jobs" not in c for c in report.commands(False, None))
 
 
 def test_readme_is_a_manual_without_typed_results():

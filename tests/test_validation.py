@@ -11,6 +11,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 from conftest import QUICK_CASES
 
@@ -227,6 +228,64 @@ def test_resume_keeps_this_commits_finished_runs_and_reruns_any_other(tmp_path, 
     finally:
         runs.set_resume(False)
     assert not runs.resumable(out, {"case": "x", "params": {"p": 1}})  # off by default
+
+
+POOL_CASE = """
+from validation import hydrostatic
+from validation.runs import with_sets
+
+NAME = "pool_case"
+_, BASE = hydrostatic.runs(True)[0]
+
+
+def runs(quick):
+    return [(f"t{t:g}", {"t_end": t}) for t in (0.02, 0.06, 0.04)]
+
+
+def scene(quick, t_end):
+    return with_sets(hydrostatic.scene(quick, **BASE), {"solver.t_end": t_end})
+"""
+
+
+def test_the_pool_runs_each_run_once_bitwise_as_one_after_the_other(tmp_path, monkeypatch):
+    """python -m validation --jobs: the runs of a case made in two worker processes (one
+    numba thread each) end in the states a run in this process makes, to the bit; the case's
+    own pass then keeps them (their run.json is not rewritten), on a dirty checkout too."""
+    from validation import runs
+
+    (tmp_path / "pool_case.py").write_text(POOL_CASE)
+    monkeypatch.syspath_prepend(str(tmp_path))  # the spawned workers get this sys.path
+    import pool_case
+
+    costs = [runs.run_cost(pool_case.scene(True, **p)) for _, p in pool_case.runs(True)]
+    assert costs[1] > costs[2] > costs[0]  # the pool starts t0.06 first
+    done = runs.run_pool([pool_case], tmp_path / "pooled", True, 2)
+    assert sorted(Path(d).name for _, d, _ in done) == ["t0.02", "t0.04", "t0.06"]
+    for name, params in pool_case.runs(True):
+        pooled = tmp_path / "pooled" / "runs" / "pool_case" / name
+        stamp = (pooled / "run.json").stat().st_mtime_ns
+        again = runs.execute(pool_case.scene(True, **params), pooled, case="pool_case",
+                             params=params)
+        assert again.status == "completed" and again.info["already_done"]
+        assert (pooled / "run.json").stat().st_mtime_ns == stamp
+        here = tmp_path / "here" / name
+        runs.execute(pool_case.scene(True, **params), here, case="pool_case", params=params)
+        a, b = list(runs.frames(pooled))[-1], list(runs.frames(here))[-1]
+        assert a.t == b.t and a.t > 0.9 * params["t_end"]
+        assert np.array_equal(a.points, b.points)
+        for field in ("density", "pressure"):
+            assert np.array_equal(a.fields[field], b.fields[field])
+        assert runs.run_info(pooled)["steps"] == runs.run_info(here)["steps"]
+    # another case's parameters in the same directory are not the pool's run: it runs again
+    other = runs.execute(pool_case.scene(True, t_end=0.02), tmp_path / "pooled" / "runs" /
+                         "pool_case" / "t0.02", case="pool_case", params={"t_end": 0.03})
+    assert not other.info.get("already_done")
+
+
+def test_jobs_below_one_is_refused():
+    r = subprocess.run([sys.executable, "-m", "validation", "damped_spring", "--quick",
+                        "--jobs", "0"], cwd=ROOT, capture_output=True, text=True)
+    assert r.returncode == 2 and "--jobs 0: at least 1" in r.stderr
 
 
 @pytest.mark.slow

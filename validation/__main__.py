@@ -1,4 +1,4 @@
-"""``python -m validation [CASE ...] [--quick] [--out DIR] [--resume] [--merge]``.
+"""``python -m validation [CASE ...] [--quick] [--out DIR] [--resume] [--merge] [--jobs N]``.
 
 Runs the cases (default: all), writes ``DIR/CASE.png`` and ``DIR/CASE.json``
 per case and ``DIR/summary.json``; a run of some cases keeps the other
@@ -13,7 +13,10 @@ Every simulation of a case is a run of its ``scene(quick, ...)`` through
 ``telesph.runner.Run`` into a run directory ``DIR/runs/CASE/NAME``
 (``scene.toml``, ``run.json``, ``diagnostics.csv``, ``frames/``), replaced on
 the next run; the case's checks are what its ``measure`` reads from them, so
-``measure`` can be rerun on the directories without running anything.
+``measure`` can be rerun on the directories without running anything. ``--jobs N`` runs
+the cases' simulations in N processes first, the costliest first, each with its share of
+the cores (``validation.runs.run_pool``; results are the same bit for bit, threads do not
+change them), then measures each case as above.
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ import numpy as np
 
 from . import archimedes, dam_break, damped_spring, hydrostatic, penetration
 from .common import Timer, provenance_block, write_json
-from .runs import set_resume
+from .runs import run_pool, set_resume
 
 CASES = {"hydrostatic": hydrostatic, "archimedes": archimedes, "penetration": penetration,
          "damped_spring": damped_spring, "dam_break": dam_break}
@@ -76,7 +79,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--merge", action="store_true",
                         help="keep the other cases' entries of DIR/summary.json even when they "
                         "come from another commit (the report then shows each case's commit)")
+    parser.add_argument("--jobs", type=int, default=1, metavar="N",
+                        help="run the simulations in N processes at once, each with its share "
+                        "of the cores (default 1: one after the other)")
     args = parser.parse_args(argv)
+    if args.jobs < 1:
+        parser.error(f"--jobs {args.jobs}: at least 1")
     names = args.cases or list(CASES)
     unknown = [n for n in names if n not in CASES]
     if unknown:
@@ -94,15 +102,21 @@ def main(argv: list[str] | None = None) -> int:
                          f"than this run ({str(summary['commit'])[:12]}); run every case, "
                          "or pass --merge to keep them beside this run's")
         keep_others(summary, old, names)
+    pooled = {n: 0.0 for n in names}  # a case's runs' wall time in the pool (s)
+    if args.jobs > 1:
+        for name, _, wall in run_pool([CASES[n] for n in names], args.out, args.quick,
+                                      args.jobs):
+            pooled[name] += wall
     for name in names:
         case = CASES[name]
         with Timer() as clock:
             checks, series = case.run(args.out, args.quick)
+        wall = clock.seconds + pooled[name]  # its runs' time, in the pool or here
         case.plot(series, args.out / f"{name}.png")
         write_json(args.out / f"{name}.json", _jsonable({"case": name, "quick": args.quick,
-                                                          "wall_s": clock.seconds,
+                                                          "wall_s": wall, "jobs": args.jobs,
                                                           "series": series}))
-        summary["cases"][name] = {"wall_s": clock.seconds,
+        summary["cases"][name] = {"wall_s": wall, "jobs": args.jobs,
                                   "particles": series.get("particles"),
                                   "runs": f"runs/{name}",  # relative to DIR
                                   "commit": summary["commit"],

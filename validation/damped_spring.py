@@ -49,6 +49,9 @@ from .runs import by_id, frames, params_of, scene_of, steps_table, with_sets
 from .runs import execute as execute_run
 
 NAME = "damped_spring"
+# its runs set their initial stretch before the first step: never in the pool of
+# ``python -m validation --jobs`` (validation.runs.run_pool), and never resumed
+POOLED = False
 LB = 0.05  # body spacing, m
 K = 1000.0  # N/m
 AMP = 0.2  # initial stretch, in body spacings

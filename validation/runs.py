@@ -9,7 +9,10 @@ run's frames show when they are opened in ParaView.
 
 from __future__ import annotations
 
+import importlib
+import math
 import numbers
+import os
 import sys
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -24,9 +27,12 @@ from telesph.scenefile import SceneError
 
 __all__ = ["Frame", "diagnostics", "run_info", "with_sets", "set_items", "execute", "frames",
            "frame_times", "particle_count", "run_all", "scene_of", "params_of", "steps_table",
-           "by_id", "set_resume"]
+           "by_id", "set_resume", "run_pool"]
 
 _RESUME = {"on": False}
+# run directory -> its run.json "validation" block, for the runs this process's pool made
+# (run_pool): execute keeps them as they are, at any commit and on a dirty checkout
+_MADE: dict[Path, dict] = {}
 
 
 def set_resume(on: bool) -> None:
@@ -105,6 +111,9 @@ def execute(scene: Scene, out: Path, *, case: str, params: dict | None = None,
     # study may measure in place of the same scene: validation.body_models --runs-from)
     extra = {"validation": {"case": case, "params": dict(params or {}), **(info or {})},
              "as_scene": prepare is None and steps is None}
+    plain = prepare is None and after is None and steps is None
+    if plain and _MADE.get(Path(out).resolve()) == extra["validation"]:
+        return _made_result(Path(out), case, require)
     kw = {"source": f"validation.{case}", "steps": steps, "quiet": True, "extra_info": extra}
     run = None
     if prepare is None and after is None and steps is None and resumable(out, extra["validation"]):
@@ -131,6 +140,83 @@ def execute(scene: Scene, out: Path, *, case: str, params: dict | None = None,
         raise RuntimeError(f"validation.{case}: run {result.status} ({result.error}); see "
                            f"{out}")
     return result
+
+
+def _made_result(out: Path, case: str, require: bool) -> RunResult:
+    """The result of a run the pool made, read from its run.json (see :func:`execute`)."""
+    info = {**run_info(out), "already_done": True}
+    result = RunResult(status=info["status"], out=out, steps=info.get("steps", 0),
+                       t=info.get("t", math.nan), wall_s=info.get("wall_s", math.nan),
+                       error=info.get("error"), info=info)
+    if require and result.status != "completed":
+        raise RuntimeError(f"validation.{case}: run {result.status} ({result.error}); see "
+                           f"{out}")
+    return result
+
+
+# -- runs of several cases in a pool of processes ------------------------------
+
+def run_cost(scene: Scene) -> float:
+    """A run's relative cost, to start the longest first: particles x simulated time x
+    neighbours per particle (support_ratio^dim); the time step is left out."""
+    from telesph import shapes, sizes
+
+    n = sizes.estimate(scene, shapes.wall_layers(scene)).total_particles
+    return n * scene.solver.t_end * scene.solver.support_ratio ** scene.dim
+
+
+def _pool_run(task: tuple) -> tuple[str, str, dict, float]:
+    """One run in a worker: ``(case module, out, quick, resume, name, params)``; returns
+    the case, the run directory, its run.json "validation" block and its wall time (s)."""
+    module, out, quick, resume, name, params = task
+    case = importlib.import_module(module)
+    set_resume(resume)
+    run_dir = Path(out) / "runs" / case.NAME / name
+    result = execute(case.scene(quick, **params), run_dir, case=case.NAME, params=params,
+                     require=False)
+    return case.NAME, str(run_dir), {"case": case.NAME, "params": dict(params)}, result.wall_s
+
+
+def run_pool(cases: Sequence, out: Path, quick: bool, jobs: int) -> list[tuple[str, str, float]]:
+    """Every run of ``cases`` (modules whose ``POOLED`` is not False: each run is
+    ``execute(scene(quick, **params), out/runs/NAME/name)``) in ``jobs`` processes, the
+    costliest first (:func:`run_cost`), each with ``NUMBA_NUM_THREADS`` = cores // jobs
+    (results do not depend on it: threaded and serial runs are bitwise equal). The cases'
+    own ``run`` then keeps these run directories as they are (:func:`execute`). Returns
+    (case, run directory, wall s) per run, in the order they finished."""
+    import concurrent.futures as cf
+    import multiprocessing
+
+    tasks = []
+    for case in cases:
+        if getattr(case, "POOLED", True):
+            for name, params in case.runs(quick):
+                cost = run_cost(case.scene(quick, **params))
+                tasks.append((cost, (case.__name__, str(out), quick, _RESUME["on"], name,
+                                     params)))
+    tasks.sort(key=lambda t: -t[0])
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    saved = os.environ.get("NUMBA_NUM_THREADS")
+    os.environ["NUMBA_NUM_THREADS"] = str(max(1, (cores or 1) // jobs))
+    done = []
+    try:  # spawn: a worker imports numba afresh, with its share of the cores
+        with cf.ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as ex:
+            for fut in cf.as_completed([ex.submit(_pool_run, t) for _, t in tasks]):
+                try:
+                    name, run_dir, block, wall = fut.result()
+                except BaseException:
+                    ex.shutdown(wait=True, cancel_futures=True)
+                    raise
+                _MADE[Path(run_dir).resolve()] = block
+                done.append((name, run_dir, wall))
+                print(f"validation.{name}: {Path(run_dir).name} done ({wall:.0f} s), "
+                      f"{len(done)} of {len(tasks)}", flush=True)
+    finally:
+        if saved is None:
+            os.environ.pop("NUMBA_NUM_THREADS", None)
+        else:
+            os.environ["NUMBA_NUM_THREADS"] = saved
+    return done
 
 
 def run_all(case, out: Path, quick: bool):
