@@ -794,7 +794,10 @@ def main(argv: list[str] | None = None) -> int:
            "summary": {m: summary(r) for m, r in results.items()}, "models": results}
     write_json(args.out / f"{stem}.json", doc)
     write_outputs(doc, args.out, stem)
-    print(f"chosen: {chosen} (the best of {len(results)} models; None: none met every target)")
+    if chosen:
+        print(f"chosen: {chosen}, meeting every target (the best of {len(results)} models)")
+    else:
+        print(f"no model met every target; the best of {len(results)}: {doc['best']}")
     return 0 if chosen else 1
 
 
