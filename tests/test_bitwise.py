@@ -32,8 +32,12 @@ def test_states_bitwise_as_recorded(tmp_path):
 def test_scene_files_written_at_3abce10_still_end_bitwise_as_then(tmp_path):
     """Nothing lost: the resolved scene.toml of every case as telesph wrote it at 3abce10
     (``tests/data/scenes_3abce10``, before the defaults changed and before
-    material.artificial_viscosity existed) still runs to the states recorded then."""
+    material.artificial_viscosity existed) still runs to the states recorded then, or, for
+    the cases the record's ``rerecorded`` block names (a change meant to alter their round-off,
+    its commit and reason there), to the states recorded at that commit."""
     record = json.loads(OLD_RECORD.read_text())
+    again = record.get("rerecorded", {})
+    record["cases"].update(again.get("cases", {}))
     if record["machine"] != bitwise_states.machine():
         pytest.skip(f"hashes recorded on {record['machine']}, this is "
                     f"{bitwise_states.machine()}: floats may round differently")

@@ -37,7 +37,7 @@ def hydrostatic_state(sim, H, eos_density=False):
 def walls_from_fluid(sim):
     A, k = sim.particles.arrays, sim.k
     fluid.wall_pressure(A["x"], A["rho"], A["p"], A["rho0"], A["phase"], sim.particles.n,
-                        sim.ctx.lists.start, sim.ctx.lists.index, k.kc, k.gravity, k.eos,
+                        sim.ctx.lists.wall_start, sim.ctx.lists.wall_index, k.kc, k.gravity, k.eos,
                         k.stiffness, k.gamma, k.clamp, A["rho"], A["p"])
 
 
@@ -78,12 +78,13 @@ def test_extrapolated_floor_holds_the_bottom_layer_up_and_mirroring_does_not(dim
         f = hydrostatic_state(sim, 0.4, eos_density=True)
         if mode == "extrapolated":
             walls_from_fluid(sim)
-        A, k = P.arrays, sim.k
-        fluid.pressure_viscosity_acceleration(
+        A, k, L = P.arrays, sim.k, sim.ctx.lists
+        assert L.pairs is not None  # no bodies: the pair lists (their forces: test_pair_scan)
+        fluid.pair_acceleration(
             A["x"], A["v"], A["m"], A["rho"], A["p"], A["p_bb"], A["phase"], P.n,
-            sim.ctx.lists.start, sim.ctx.lists.index, k.kc, k.pressure_form, 0.0, 0.0, True,
-            mode == "extrapolated", sim.ctx.body_pressure, np.empty_like(A["p"]),
-            np.empty_like(A["p"]), A["a"])
+            L.pairs.order, L.pairs.chunks, L.start, L.pairs.mid, L.index, k.kc,
+            k.pressure_form, 0.0, 0.0, True, mode == "extrapolated", sim.ctx.body_pressure,
+            *(np.empty_like(A["p"]) for _ in range(3)), A["a"])
         x = P.x[f]
         mid = np.all((x[:, :-1] > 0.15) & (x[:, :-1] < 0.25), axis=1)
         bottom = mid & (x[:, -1] < 0.05)  # the layer next to the floor (the next is at h)

@@ -32,6 +32,7 @@ class Scratch:
     corr: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # collision corrections
     q: np.ndarray = field(default_factory=lambda: np.zeros(0))  # p / rho^2 (pressure force)
     q_bb: np.ndarray = field(default_factory=lambda: np.zeros(0))  # p_bb / rho^2
+    inv_rho: np.ndarray = field(default_factory=lambda: np.zeros(0))  # 1 / rho (pair lists)
     collision_loops: int = 0  # collision passes in the last step
     collision_contacts: int = 0  # contacts left after the last pass of the last step
 

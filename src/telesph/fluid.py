@@ -1,7 +1,10 @@
 """SPH density (3), equations of state (4), pressure (5) and viscosity (6) forces.
 
 All loops gather over the CSR neighbour list (no write conflicts), so they
-run in parallel and give the same result at every thread count. Wall
+run in parallel and give the same result at every thread count; over pair
+lists (each pair once, scenes without bodies) the pressure force scatters
+each pair to both particles within a chunk that one thread owns
+(:func:`pair_acceleration`). Wall
 particles (phase < 0) are sources only: they lend their mass to the density
 sum and, in the pressure force, either mirror the pressure and density of the
 particle they act on (Akinci et al. 2012) or carry their own pressure
@@ -149,6 +152,32 @@ def wall_pressure(x, rho, p, rho0, phase, n, nb_start, nb_index, kc, g, eos, sti
             out_rho[i] = _eos_density(pw, rho0[i], eos, stiffness, gamma)
 
 
+@njit(inline="always", cache=True)
+def _pair_inputs(i, j, wall, wall_own, body_i, rho, rhoi, p, p_bb, q, q_bb, v, vi0, vi1, vi2,
+                 phase, body_pressure):
+    """What pair (i, j) of the pressure force uses: (rho_j, qs, ps, v_ij (3), push).
+
+    qs = p_i / rho_i^2 + p_j / rho_j^2 (the consistent form), ps = p_i + p_j; a
+    wall neighbour mirrors i's p and rho unless ``wall_own`` and is at rest; a
+    pair of body particles uses p_bb and pushes only if both bodies have
+    ``body_pressure``.
+    """
+    push = True
+    if wall:
+        rhoj = rho[j] if wall_own else rhoi
+        qs = q[i] + (q[j] if wall_own else q[i])
+        ps = p[i] + (p[j] if wall_own else p[i])
+        return rhoj, qs, ps, vi0, vi1, vi2, push
+    if body_i and phase[j] > 0:
+        qs = q_bb[i] + q_bb[j]
+        ps = p_bb[i] + p_bb[j]
+        push = body_pressure[phase[i]] != 0 and body_pressure[phase[j]] != 0
+    else:
+        qs = q[i] + q[j]
+        ps = p[i] + p[j]
+    return rho[j], qs, ps, vi0 - v[j, 0], vi1 - v[j, 1], vi2 - v[j, 2], push
+
+
 @parallel_kernel
 def pressure_viscosity_acceleration(x, v, m, rho, p, p_bb, phase, n, nb_start, nb_index, kc,
                                     form, mu, av, wall_viscosity, wall_own, body_pressure, q,
@@ -202,27 +231,9 @@ def pressure_viscosity_acceleration(x, v, m, rho, p, p_bb, phase, n, nb_start, n
                     continue  # coincident: no direction to push along
                 r = math.sqrt(r2)
                 wall = phase[j] < 0
-                push = True
-                # qs = p_i / rho_i^2 + p_j / rho_j^2 (the consistent form), ps = p_i + p_j
-                if wall:
-                    rhoj = rho[j] if wall_own else rhoi
-                    qs = q[i] + (q[j] if wall_own else q[i])
-                    ps = p[i] + (p[j] if wall_own else p[i])
-                    dvx = vi0
-                    dvy = vi1
-                    dvz = vi2
-                else:
-                    rhoj = rho[j]
-                    if body_i and phase[j] > 0:
-                        qs = q_bb[i] + q_bb[j]
-                        ps = p_bb[i] + p_bb[j]
-                        push = body_pressure[phase[i]] != 0 and body_pressure[phase[j]] != 0
-                    else:
-                        qs = q[i] + q[j]
-                        ps = p[i] + p[j]
-                    dvx = vi0 - v[j, 0]
-                    dvy = vi1 - v[j, 1]
-                    dvz = vi2 - v[j, 2]
+                rhoj, qs, ps, dvx, dvy, dvz, push = _pair_inputs(
+                    i, j, wall, wall_own, body_i, rho, rhoi, p, p_bb, q, q_bb, v, vi0, vi1, vi2,
+                    phase, body_pressure)
                 # grad_i W(|x_i - x_j|) = W'(r) (x_i - x_j) / r = g (x_i - x_j)
                 g, lap = grad_over_r_and_laplacian(r, kc)
                 if push:
@@ -246,6 +257,92 @@ def pressure_viscosity_acceleration(x, v, m, rho, p, p_bb, phase, n, nb_start, n
             a[i, 0] = ax
             a[i, 1] = ay
             a[i, 2] = az
+
+
+@njit(inline="always", cache=True)
+def _pair_factors(r2, r, rhoi, rhoj, iri, irj, qs, ps, vr, kc, form, av, av_eps, mu, push,
+                  viscous):
+    """(fp, fv) of a pair, symmetric in i and j: i's acceleration from j is
+    m_j (fp r_ij - fv v_ij), j's from i minus m_i times the same. The terms of
+    :func:`pressure_viscosity_acceleration` with the mass factored out, the
+    inverse densities ``iri``, ``irj`` given (multiplications for divisions)
+    and the artificial viscosity branch-free (its sign is a coin toss per pair)."""
+    g, lap = grad_over_r_and_laplacian(r, kc)
+    fp = 0.0
+    if push:
+        if form == FORCE_PAPER:
+            c = -0.5 * ps * (iri * irj)
+        else:
+            c = -qs
+        if av != 0.0:
+            c += av * min(vr, 0.0) / ((r2 + av_eps) * 0.5 * (rhoi + rhoj))
+        fp = c * g
+    fv = mu * (iri * irj) * lap if mu != 0.0 and viscous else 0.0
+    return fp, fv
+
+
+@parallel_kernel
+def pair_acceleration(x, v, m, rho, p, p_bb, phase, n, order, chunks, nb_start, nb_mid,
+                      nb_index, kc, form, mu, av, wall_viscosity, wall_own, body_pressure, q,
+                      q_bb, inv_rho, a):
+    """:func:`pressure_viscosity_acceleration` over pair lists (:mod:`telesph.pair_scan`):
+    each own pair evaluated once and added to both particles, the gathered pairs (walls,
+    other chunks) to the row's particle only; one thread per chunk. The same sums to
+    round-off, in another order; the same at every thread count. ``inv_rho``
+    (capacity,) is scratch too: 1 / rho."""
+    for i in prange(n):
+        rr = rho[i] * rho[i]
+        q[i] = p[i] / rr
+        q_bb[i] = p_bb[i] / rr
+        inv_rho[i] = 1.0 / rho[i]
+        a[i, 0] = 0.0
+        a[i, 1] = 0.0
+        a[i, 2] = 0.0
+    eps2 = (1e-9 * kc[1]) ** 2
+    av_eps = 0.01 * kc[1] * kc[1]
+    for t in prange(chunks.size - 1):
+        for s in range(chunks[t], chunks[t + 1]):
+            i = order[s]
+            rhoi = rho[i]
+            iri = inv_rho[i]
+            mi = m[i]
+            vi0 = v[i, 0]
+            vi1 = v[i, 1]
+            vi2 = v[i, 2]
+            body_i = phase[i] > 0
+            ax = 0.0
+            ay = 0.0
+            az = 0.0
+            for k in range(nb_start[i], nb_start[i + 1]):
+                j = nb_index[k]
+                rx = x[i, 0] - x[j, 0]
+                ry = x[i, 1] - x[j, 1]
+                rz = x[i, 2] - x[j, 2]
+                r2 = rx * rx + ry * ry + rz * rz
+                if r2 < eps2:
+                    continue  # coincident: no direction to push along
+                wall = phase[j] < 0
+                rhoj, qs, ps, dvx, dvy, dvz, push = _pair_inputs(
+                    i, j, wall, wall_own, body_i, rho, rhoi, p, p_bb, q, q_bb, v, vi0, vi1, vi2,
+                    phase, body_pressure)
+                irj = iri if wall and not wall_own else inv_rho[j]
+                vr = dvx * rx + dvy * ry + dvz * rz
+                fp, fv = _pair_factors(r2, math.sqrt(r2), rhoi, rhoj, iri, irj, qs, ps, vr, kc,
+                                       form, av, av_eps, mu, push, not wall or wall_viscosity)
+                ex = fp * rx - fv * dvx
+                ey = fp * ry - fv * dvy
+                ez = fp * rz - fv * dvz
+                mj = m[j]
+                ax += mj * ex
+                ay += mj * ey
+                az += mj * ez
+                if k < nb_mid[i]:  # an own pair: j's share
+                    a[j, 0] -= mi * ex
+                    a[j, 1] -= mi * ey
+                    a[j, 2] -= mi * ez
+            a[i, 0] += ax
+            a[i, 1] += ay
+            a[i, 2] += az
 
 
 @parallel_kernel

@@ -25,7 +25,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import prange
+from numba import njit, prange
 
 from .kernels import w_density
 from .parallel import WORK_SET, balanced_ranges, parallel_kernel, serial_kernel
@@ -59,6 +59,13 @@ def cell_ids(x, n, lo, inv_cs, dims, cell):
     return nx * ny * nz
 
 
+@parallel_kernel
+def walls_first_keys(cell, phase, n, ncells, key):
+    """Sort keys that put the wall particles (phase < 0) first: cell, or ncells + cell."""
+    for i in prange(n):
+        key[i] = cell[i] + (ncells if phase[i] >= 0 else 0)
+
+
 @serial_kernel
 def counting_sort(cell, n, ncells, start, order):
     """Stable counting sort by cell: ``order`` lists particles cell by cell.
@@ -75,6 +82,14 @@ def counting_sort(cell, n, ncells, start, order):
         c = cell[i]
         order[fill[c]] = i
         fill[c] += 1
+
+
+@njit(inline="always", cache=True)
+def stencil(c, dims, reach):
+    """Cell c's y and z indices and the x range [x0, x1] of its stencil rows."""
+    nx, ny = dims[0], dims[1]
+    ix = c % nx
+    return (c // nx) % ny, c // (nx * ny), max(ix - reach, 0), min(ix + reach, nx - 1)
 
 
 @parallel_kernel
@@ -109,12 +124,7 @@ def _scan_neighbours(x, n, cell, dims, reach, start, order, active, gather, h2, 
                 sr = 0.0
                 if dens_mode >= 0:  # (without a density the arrays are 1-element dummies)
                     sr = (m[i] if dens_mode == 0 else vol[i]) * w0
-                c = cell[i]
-                ix = c % nx
-                iy = (c // nx) % ny
-                iz = c // (nx * ny)
-                x0 = max(ix - reach, 0)
-                x1 = min(ix + reach, nx - 1)
+                iy, iz, x0, x1 = stencil(cell[i], dims, reach)
                 xi0 = x[i, 0]
                 xi1 = x[i, 1]
                 xi2 = x[i, 2]
@@ -202,7 +212,7 @@ def _fill_gathered(n, order, cap, nb_start, padded, gathered, gather, fill, nb_i
 
 
 @serial_kernel
-def _prefix(n, nb_start):
+def csr_offsets(n, nb_start):
     """Turn the counts in nb_start[1:n+1] into CSR offsets; returns the total."""
     nb_start[0] = 0
     for i in range(n):
@@ -240,6 +250,8 @@ class BucketGrid:
         if self.fixed:
             self._fit(np.asarray(lo, float), np.asarray(hi, float))
         self.cell = np.zeros(0, dtype=np.int64)
+        self._key = np.zeros(0, dtype=np.int64)
+        self.walls_first = False  # the last assign sorted the wall particles first
         self.order = np.zeros(0, dtype=np.int64)
         self.start = np.zeros(1, dtype=np.int64)
         self._active = np.ones(0, dtype=np.bool_)
@@ -267,13 +279,14 @@ class BucketGrid:
         self.lo[: self.dim] = lo[: self.dim]
         self.dims[: self.dim] = dims
 
-    def _ensure(self, n: int) -> None:
+    def _ensure(self, n: int, sorts: int = 1) -> None:
         if self.cell.size < n:
             cap = max(n, 2 * self.cell.size)
             self.cell = np.zeros(cap, dtype=np.int64)
+            self._key = np.zeros(cap, dtype=np.int64)
             self.order = np.zeros(cap, dtype=np.int64)
             self.nb_start = np.zeros(cap + 1, dtype=np.int64)
-        ncells = int(np.prod(self.dims))
+        ncells = sorts * int(np.prod(self.dims))  # sorts = 2: the walls-first sort
         if self.start.size < ncells + 1:
             self.start = np.zeros(ncells + 1, dtype=np.int64)
 
@@ -282,21 +295,30 @@ class BucketGrid:
         """Number of cells of the current box."""
         return int(np.prod(self.dims))
 
-    def assign(self, x: np.ndarray, n: int) -> np.ndarray:
+    def assign(self, x: np.ndarray, n: int, phase: np.ndarray | None = None) -> np.ndarray:
         """Step 1: bucket the first n rows of ``x`` (capacity, 3). Returns ``order``.
 
         ``order[:n]`` lists particle indices cell by cell; apply it with
         ``Particles.permute`` to sort memory, then call :meth:`assign` again.
+        With ``phase`` (n,), the wall particles (phase < 0) come first, cell by
+        cell, then the others: ``start[c]`` is wall cell c's first slot and
+        ``start[ncells + c]`` non-wall cell c's (the pair scan's layout,
+        :mod:`telesph.pair_scan`).
         """
         if not self.fixed and n > 0:
             live = x[:n, : self.dim]
             finite = np.isfinite(live).all(axis=1)
             if finite.any():
                 self._fit(live[finite].min(axis=0), live[finite].max(axis=0))
-        self._ensure(n)
+        self._ensure(n, 1 if phase is None else 2)
         ncells = self.ncells
         cell_ids(x, n, self.lo, 1.0 / self.cs, self.dims, self.cell)
-        counting_sort(self.cell, n, ncells, self.start, self.order)
+        self.walls_first = phase is not None
+        if self.walls_first:
+            walls_first_keys(self.cell, phase, n, ncells, self._key)
+            counting_sort(self._key, n, 2 * ncells, self.start, self.order)
+        else:
+            counting_sort(self.cell, n, ncells, self.start, self.order)
         self.n = n
         return self.order[:n]
 
@@ -322,6 +344,8 @@ class BucketGrid:
         ``rho`` during the scan (see :func:`_scan_neighbours`). Call after
         :meth:`assign` with the same positions.
         """
+        if self.walls_first:
+            raise ValueError("full lists need a grid bucketed without phase")
         h = self.h if h is None else float(h)
         if h > self.cs * self.reach * (1 + 1e-12):
             raise ValueError(f"search radius {h} exceeds cell size x reach {self.cs * self.reach}")
@@ -352,7 +376,7 @@ class BucketGrid:
         if by_symmetry:
             _count_gathered(n, self.order, self._cap, self.nb_start, self._padded, gathered,
                             gather)
-        total = _prefix(n, self.nb_start)
+        total = csr_offsets(n, self.nb_start)
         if self.nb_index.size < total:
             self.nb_index = np.zeros(int(total * 1.25) + 16, dtype=np.int32)
         _compact(n, self._cap, self.nb_start, self._padded, active, self.nb_index)

@@ -6,6 +6,12 @@ by cell every ``sort_every``-th), the particle generation they were built
 for, and, with a skin, the positions they were built from. Lists built
 within (1 + skin) h stay valid until some particle has moved more than
 skin h / 2 since the build.
+
+Two kinds of lists: *full* lists (every pair in both particles' rows, what
+the body stages and the skin's separate density pass read), and, for scenes
+without bodies and without a skin, *pair* lists (each pair once,
+:mod:`telesph.pair_scan`), half the work of the scan and the force pass.
+``wall_start`` / ``wall_index`` are the walls' rows in either kind.
 """
 
 from __future__ import annotations
@@ -13,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from .grid import MAX_CELLS, BucketGrid, cells_over, max_displacement2
+from .pair_scan import PairScan
 from .particles import TRANSIENT, Particles
 
 # Search 5^d cells of side h/2: 42 % fewer candidates than 3^d cells of side h,
@@ -24,9 +31,12 @@ class NeighbourLists:
     """The lists of pairs within (1 + skin) h and when to build them again."""
 
     def __init__(self, dim: int, h: float, box_lo: np.ndarray, box_hi: np.ndarray, skin: float,
-                 sort_every: int, wall_lists: bool):
+                 sort_every: int, wall_lists: bool, pairs: bool = False):
         """``h`` m; the grid spans the box [box_lo, box_hi] (3,) m plus 2 h; ``wall_lists``:
-        wall particles get lists of their fluid and body neighbours (extrapolated walls)."""
+        wall particles get lists of their fluid and body neighbours (extrapolated walls);
+        ``pairs``: pair lists (each pair once; skin 0 only) instead of full lists."""
+        if pairs and skin > 0:
+            raise ValueError("pair lists are built at every step: skin 0 only")
         self.h = h
         self.skin = float(skin)
         self.radius = (1.0 + self.skin) * h  # m, pairs kept in the lists
@@ -36,8 +46,10 @@ class NeighbourLists:
         if cells_over(dim, self.radius / GRID_REACH, lo, hi) > MAX_CELLS:
             lo = hi = None  # a domain too large to grid: fit the grid to the particles instead
         self.grid = BucketGrid(dim, self.radius, lo=lo, hi=hi, reach=GRID_REACH)
+        self.pairs = PairScan(self.grid) if pairs else None
         self.start = np.zeros(1, dtype=np.int64)  # (n + 1,) CSR row starts
         self.index = np.zeros(0, dtype=np.int32)  # neighbour rows
+        self.wall_start, self.wall_index = self.start, self.index  # the walls' rows
         self.builds = 0  # builds so far
         self.generation = -1  # particles.generation at the last build; -1: none yet
         self.from_state = False  # build the lists of a restored state as they were
@@ -62,7 +74,8 @@ class NeighbourLists:
         elif self.valid(P):
             return
         else:
-            order = self.grid.assign(P.arrays["x"], P.n)
+            phase = P.arrays["phase"] if self.pairs is not None else None
+            order = self.grid.assign(P.arrays["x"], P.n, phase)
             if self.builds % self.sort_every == 0:
                 P.permute(order, skip=TRANSIENT | {"x_list"})
                 self.grid.mark_sorted()
@@ -83,6 +96,16 @@ class NeighbourLists:
             raise ValueError("density in the scan needs lists built at every step (skin 0)")
         if not self.rebuilt:
             return
+        self.from_state = False
+        x = P.arrays["x_list"] if self.skin > 0 else P.arrays["x"]
+        dens = None if density is None else (density[0], P.arrays["m"], P.arrays["vol"],
+                                             density[1], P.arrays["rho"])
+        if self.pairs is not None:
+            S = self.pairs
+            S.scan(x, P.arrays["phase"], self.wall_lists, density=dens)
+            self.start, self.index = S.start, S.index
+            self.wall_start, self.wall_index = S.wall_start, S.wall_index
+            return
         if self._active.size < P.n:
             self._active = np.zeros(P.capacity, dtype=np.bool_)
             self._walls = np.zeros(P.capacity, dtype=np.bool_)
@@ -92,11 +115,8 @@ class NeighbourLists:
         phase = P.arrays["phase"][: P.n]
         active = np.greater_equal(phase, 0, out=self._active[: P.n])
         walls = np.less(phase, 0, out=self._walls[: P.n]) if self.wall_lists else None
-        x = P.arrays["x_list"] if self.skin > 0 else P.arrays["x"]
-        dens = None if density is None else (density[0], P.arrays["m"], P.arrays["vol"],
-                                             density[1], P.arrays["rho"])
         self.start, self.index = self.grid.neighbours(x, active, gather=walls, density=dens)
-        self.from_state = False
+        self.wall_start, self.wall_index = self.start, self.index
 
     def state(self, P: Particles) -> np.ndarray:
         """Checkpoint state: [builds, 1 if the lists in use were built from x_list]."""

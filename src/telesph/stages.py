@@ -114,14 +114,21 @@ def _pressure(ctx: StepContext) -> None:
 def _wall_pressure(ctx: StepContext) -> None:
     A, k, L = ctx.particles.arrays, ctx.k, ctx.lists
     fluid.wall_pressure(A["x"], A["rho"], A["p"], A["rho0"], A["phase"], ctx.particles.n,
-                        L.start, L.index, k.kc, ctx.gravity_now(), k.eos, k.stiffness,
+                        L.wall_start, L.wall_index, k.kc, ctx.gravity_now(), k.eos, k.stiffness,
                         k.gamma, k.clamp, A["rho"], A["p"])
 
 
 def _forces(ctx: StepContext) -> None:
     A, k, L, S = ctx.particles.arrays, ctx.k, ctx.lists, ctx.scratch
     if S.q.shape != A["p"].shape or S.q.dtype != A["p"].dtype:
-        S.q, S.q_bb = np.empty_like(A["p"]), np.empty_like(A["p"])
+        S.q, S.q_bb, S.inv_rho = (np.empty_like(A["p"]) for _ in range(3))
+    if L.pairs is not None:
+        fluid.pair_acceleration(
+            A["x"], A["v"], A["m"], A["rho"], A["p"], A["p_bb"], A["phase"], ctx.particles.n,
+            L.pairs.order, L.pairs.chunks, L.start, L.pairs.mid, L.index, k.kc,
+            k.pressure_form, k.mu, k.av, ctx.scene.walls.viscosity, L.wall_lists,
+            ctx.body_pressure, S.q, S.q_bb, S.inv_rho, A["a"])
+        return
     fluid.pressure_viscosity_acceleration(
         A["x"], A["v"], A["m"], A["rho"], A["p"], A["p_bb"], A["phase"], ctx.particles.n,
         L.start, L.index, k.kc, k.pressure_form, k.mu, k.av, ctx.scene.walls.viscosity,
@@ -211,7 +218,8 @@ def plan(scene: Scene, wall_lists: bool) -> list[Stage]:
     density = f"density (3), {scene.solver.density} summation"
     lend = "wall particles lend mass" if wall_particles else "always"
     if skin == 0:  # the lists are built every step: sum the density in the same scan
-        stages.append(Stage(f"find neighbours (5^d cells of h/2) + {density}", (2, 3), ftw,
+        found = "each pair once" if not has_bodies else "neighbours"
+        stages.append(Stage(f"find {found} (5^d cells of h/2) + {density}", (2, 3), ftw,
                             f"always; {lend}", _neighbours_density,
                             ("x", "m", "vol", "phase", "lists"), ("lists", "rho")))
     else:
