@@ -175,6 +175,11 @@ def test_chunks_are_powers_of_two_of_equal_counts_whatever_the_threads():
         assert b[0] == first and b[-1] == n and k & (k - 1) == 0 and k <= pair_scan.MAX_CHUNKS
         assert np.diff(b).max() - np.diff(b).min() <= 1
     assert chunk_bounds(0, 999).size == 2 and chunk_bounds(0, 10**6).size == 9
+    # each thread's run of iterations takes chunks from both halves of the cell order
+    for k in (1, 2, 4, 8):
+        taken = [pair_scan.spread(i, k) for i in range(k)]
+        assert sorted(taken) == list(range(k))
+        assert k < 4 or (max(taken[: k // 2]) >= k // 2 and min(taken[k // 2:]) < k // 2)
 
 
 THREADS_CODE = """

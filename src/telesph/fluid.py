@@ -30,6 +30,7 @@ import numpy as np
 from numba import njit, prange
 
 from .kernels import grad_over_r_and_laplacian, w_density
+from .pair_scan import spread
 from .parallel import WORK_PHASE_NONWALL, WORK_PHASE_WALL, balanced_ranges, parallel_kernel
 
 # solver.density, material.eos, solver.pressure_force: the names the kernels branch on
@@ -300,7 +301,8 @@ def pair_acceleration(x, v, m, rho, p, p_bb, phase, n, order, chunks, nb_start, 
         a[i, 2] = 0.0
     eps2 = (1e-9 * kc[1]) ** 2
     av_eps = 0.01 * kc[1] * kc[1]
-    for t in prange(chunks.size - 1):
+    for c in prange(chunks.size - 1):
+        t = spread(c, chunks.size - 1)
         for s in range(chunks[t], chunks[t + 1]):
             i = order[s]
             rhoi = rho[i]

@@ -12,8 +12,8 @@ is two contiguous ranges of ``order``: its walls and its non-walls. The
 non-wall positions are cut into ``K`` chunks of consecutive positions with
 equal particle counts (:func:`chunk_bounds`; ``K`` depends on the particle
 count only, never on the thread count, so results are bitwise the same at
-every thread count). A thread owns whole chunks and writes only to its own
-chunk's particles. Particle i's row holds two parts:
+every thread count). A thread owns whole chunks (spread along the cell order:
+:func:`spread`) and writes only to its own chunk's particles. Particle i's row holds two parts:
 
 - ``index[start[i]:mid[i]]``: its *own* pairs, the non-wall particles of its
   chunk ahead of it in cell order (the 12 of the 25 stencil rows above it in
@@ -61,6 +61,23 @@ def chunk_bounds(first: int, n: int) -> np.ndarray:
 
 
 @njit(inline="always", cache=True)
+def spread(k, count):
+    """The chunk that the k-th iteration of a loop over ``count`` (a power of two) chunks
+    takes: k's bits reversed, so that prange's consecutive runs of iterations (one per
+    thread) hold chunks from all over the cell order (0, 4, 2, 6, 1, 5, 3, 7 for 8): the
+    work per chunk differs along it (walls at the bottom, the free surface on top)."""
+    r = 0
+    bit = 1  # (k is read only: it may be a prange index, which numba forbids writing)
+    step = count >> 1
+    while step > 0:
+        if k & bit:
+            r += step
+        bit <<= 1
+        step >>= 1
+    return r
+
+
+@njit(inline="always", cache=True)
 def _dist2(x, j, xi0, xi1, xi2):
     rx = xi0 - x[j, 0]
     ry = xi1 - x[j, 1]
@@ -97,7 +114,8 @@ def _scan_pairs(x, cell, dims, reach, start, order, chunks, h2, cap, counts, own
         counts[i + 1] = 0
         owns[i] = 0
         walls_seen[i] = 0
-    for t in prange(chunks.size - 1):
+    for k in prange(chunks.size - 1):
+        t = spread(k, chunks.size - 1)
         s0 = chunks[t]
         s1 = chunks[t + 1]
         if dens_mode >= 0:
