@@ -123,6 +123,7 @@ def main(argv: list[str] | None = None) -> int:
                                   "created_utc": provenance_block()["created_utc"]}
         summary["checks"] += [asdict(c) for c in checks]
     order = list(CASES)
+    summary["cases"] = {k: summary["cases"][k] for k in order if k in summary["cases"]}
     summary["checks"].sort(key=lambda c: order.index(c["case"]))  # stable: keeps each case's
     write_json(args.out / "summary.json", _jsonable(summary))
     current = [c for c in summary["checks"] if c["case"] in names]  # this run's cases only
