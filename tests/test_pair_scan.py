@@ -49,9 +49,11 @@ def test_pair_lists_hold_each_pair_within_h_as_cKDTree_finds_it(dim, chunk_parti
     assert scan.chunks.size - 1 == (1 if chunk_particles > n else 8)
     chunk = np.searchsorted(scan.chunks, np.arange(n), side="right") - 1  # order = identity
     own, gathered = set(), set()
+    start, mid, index = scan.csr()
     for i in range(n):
-        row = scan.index[scan.start[i]:scan.start[i + 1]]
-        k = scan.mid[i] - scan.start[i]
+        row = index[start[i]:start[i + 1]]
+        assert row.size == scan.totals[i] <= scan.cap
+        k = mid[i] - start[i]
         if phase[i] < 0:
             assert row.size == 0  # the walls keep no rows of their own
         own.update((i, int(j)) for j in row[:k])

@@ -82,7 +82,8 @@ def test_extrapolated_floor_holds_the_bottom_layer_up_and_mirroring_does_not(dim
         assert L.pairs is not None  # no bodies: the pair lists (their forces: test_pair_scan)
         fluid.pair_acceleration(
             A["x"], A["v"], A["m"], A["rho"], A["p"], A["p_bb"], A["phase"], P.n,
-            L.pairs.order, L.pairs.chunks, L.start, L.pairs.mid, L.index, k.kc,
+            L.pairs.order, L.pairs.chunks, L.pairs.rows, L.pairs.cap, L.pairs.owns,
+            L.pairs.totals, k.kc,
             k.pressure_form, 0.0, 0.0, True, mode == "extrapolated", sim.ctx.body_pressure,
             *(np.empty_like(A["p"]) for _ in range(3)), A["a"])
         x = P.x[f]

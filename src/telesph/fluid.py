@@ -283,14 +283,14 @@ def _pair_factors(r2, r, rhoi, rhoj, iri, irj, qs, ps, vr, kc, form, av, av_eps,
 
 
 @parallel_kernel
-def pair_acceleration(x, v, m, rho, p, p_bb, phase, n, order, chunks, nb_start, nb_mid,
-                      nb_index, kc, form, mu, av, wall_viscosity, wall_own, body_pressure, q,
-                      q_bb, inv_rho, a):
-    """:func:`pressure_viscosity_acceleration` over pair lists (:mod:`telesph.pair_scan`):
-    each own pair evaluated once and added to both particles, the gathered pairs (walls,
-    other chunks) to the row's particle only; one thread per chunk. The same sums to
-    round-off, in another order; the same at every thread count. ``inv_rho``
-    (capacity,) is scratch too: 1 / rho."""
+def pair_acceleration(x, v, m, rho, p, p_bb, phase, n, order, chunks, rows, cap, owns, totals,
+                      kc, form, mu, av, wall_viscosity, wall_own, body_pressure, q, q_bb,
+                      inv_rho, a):
+    """:func:`pressure_viscosity_acceleration` over pair lists (:mod:`telesph.pair_scan`:
+    ``rows``, ``cap``, ``owns``, ``totals``): each own pair evaluated once and added to both
+    particles, the gathered pairs (walls, other chunks) to the row's particle only; one
+    thread per chunk. The same sums to round-off, in another order; the same at every
+    thread count. ``inv_rho`` (capacity,) is scratch too: 1 / rho."""
     for i in prange(n):
         rr = rho[i] * rho[i]
         q[i] = p[i] / rr
@@ -315,8 +315,10 @@ def pair_acceleration(x, v, m, rho, p, p_bb, phase, n, order, chunks, nb_start, 
             ax = 0.0
             ay = 0.0
             az = 0.0
-            for k in range(nb_start[i], nb_start[i + 1]):
-                j = nb_index[k]
+            base = i * cap
+            own = owns[i]
+            for k in range(totals[i]):
+                j = rows[base + k] if k < own else rows[base + cap - 1 - (k - own)]
                 rx = x[i, 0] - x[j, 0]
                 ry = x[i, 1] - x[j, 1]
                 rz = x[i, 2] - x[j, 2]
@@ -338,7 +340,7 @@ def pair_acceleration(x, v, m, rho, p, p_bb, phase, n, order, chunks, nb_start, 
                 ax += mj * ex
                 ay += mj * ey
                 az += mj * ez
-                if k < nb_mid[i]:  # an own pair: j's share
+                if k < own:  # an own pair: j's share
                     a[j, 0] -= mi * ex
                     a[j, 1] -= mi * ey
                     a[j, 2] -= mi * ez

@@ -11,7 +11,9 @@ Two kinds of lists: *full* lists (every pair in both particles' rows, what
 the body stages and the skin's separate density pass read), and, for scenes
 without bodies and without a skin, *pair* lists (each pair once,
 :mod:`telesph.pair_scan`), half the work of the scan and the force pass.
-``wall_start`` / ``wall_index`` are the walls' rows in either kind.
+``start`` / ``index`` are the full lists (None with pair lists: their rows
+are in ``pairs``); ``wall_start`` / ``wall_index`` the walls' rows in either
+kind.
 """
 
 from __future__ import annotations
@@ -103,7 +105,7 @@ class NeighbourLists:
         if self.pairs is not None:
             S = self.pairs
             S.scan(x, P.arrays["phase"], self.wall_lists, density=dens)
-            self.start, self.index = S.start, S.index
+            self.start = self.index = None  # no full lists: the pair rows are in S
             self.wall_start, self.wall_index = S.wall_start, S.wall_index
             return
         if self._active.size < P.n:

@@ -13,17 +13,17 @@ non-wall positions are cut into ``K`` chunks of consecutive positions with
 equal particle counts (:func:`chunk_bounds`; ``K`` depends on the particle
 count only, never on the thread count, so results are bitwise the same at
 every thread count). A thread owns whole chunks (spread along the cell order:
-:func:`spread`) and writes only to its own chunk's particles. Particle i's row holds two parts:
+:func:`spread`) and writes only to its own chunk's particles. Particle i's row
+(:class:`PairScan`, read where the scan wrote it) holds two parts:
 
-- ``index[start[i]:mid[i]]``: its *own* pairs, the non-wall particles of its
-  chunk ahead of it in cell order (the 12 of the 25 stencil rows above it in
-  (z, y), and its own row after it), stored here only: a pass adds to both
-  i and j.
-- ``index[mid[i]:start[i + 1]]``: its *gathered* pairs, added to i only: every
-  wall particle within h (the walls keep no lists: a full-stencil scan of the
-  rows' wall ranges), and the non-wall particles within h in other chunks
-  (found from both sides, each side adding to its own particle; about 1 %
-  of the pairs per chunk boundary in the 3D dam break).
+- its *own* pairs, the non-wall particles of its chunk ahead of it in cell
+  order (the 12 of the 25 stencil rows above it in (z, y), and its own row
+  after it), stored here only: a pass adds to both i and j.
+- its *gathered* pairs, added to i only: every wall particle within h (the
+  walls keep no lists: a full-stencil scan of the rows' wall ranges), and
+  the non-wall particles within h in other chunks (found from both sides,
+  each side adding to its own particle; about 1 % of the pairs per chunk
+  boundary in the 3D dam break).
 
 With extrapolated wall pressure the walls get the CSR lists of their non-wall
 neighbours (``wall_start``, ``wall_index``; empty rows elsewhere), read off the
@@ -94,10 +94,10 @@ def _density_term(dens_mode, m, vol, j, r2, kc):
 
 
 @parallel_kernel
-def _scan_pairs(x, cell, dims, reach, start, order, chunks, h2, cap, counts, owns, padded,
+def _scan_pairs(x, cell, dims, reach, start, order, chunks, h2, cap, totals, owns, padded,
                 walls_seen, dens_mode, m, vol, kc, rho):
     """Write each non-wall particle's own pairs into ``padded[i * cap:]`` from the front and
-    its gathered pairs from the back; their counts into ``owns[i]`` and ``counts[i + 1]``
+    its gathered pairs from the back; their counts into ``owns[i]`` and ``totals[i]``
     (own + gathered; 0 for walls), its wall neighbours' count into ``walls_seen[i]``.
 
     ``start`` (2 ncells + 1): the walls' cell starts in ``order``, then the
@@ -111,7 +111,7 @@ def _scan_pairs(x, cell, dims, reach, start, order, chunks, h2, cap, counts, own
     w0 = w_density(0.0, kc)
     for s in prange(chunks[0]):  # the walls: no rows of their own
         i = order[s]
-        counts[i + 1] = 0
+        totals[i] = 0
         owns[i] = 0
         walls_seen[i] = 0
     for k in prange(chunks.size - 1):
@@ -181,7 +181,7 @@ def _scan_pairs(x, cell, dims, reach, start, order, chunks, h2, cap, counts, own
                             sr += _density_term(dens_mode, m, vol, j, r2, kc)
             if dens_mode >= 0:
                 rho[i] += sr
-            counts[i + 1] = own + back
+            totals[i] = own + back
             owns[i] = own
             walls_seen[i] = nw
         if dens_mode == 1:
@@ -193,7 +193,7 @@ def _scan_pairs(x, cell, dims, reach, start, order, chunks, h2, cap, counts, own
 @parallel_kernel
 def _compact_pairs(n, cap, nb_start, owns, padded, nb_mid, nb_index):
     """Copy each row's own pairs, then its gathered ones (in the order found), from the
-    padded rows to the CSR list; ``nb_mid[i]`` = start of row i's gathered part."""
+    padded rows to a CSR list; ``nb_mid[i]`` = start of row i's gathered part."""
     for i in prange(n):
         s = nb_start[i]
         own = owns[i]
@@ -206,7 +206,7 @@ def _compact_pairs(n, cap, nb_start, owns, padded, nb_mid, nb_index):
 
 
 @serial_kernel
-def _count_wall_rows(n, order, first, nb_mid, nb_start, nb_index, walls_seen, phase, counts):
+def _count_wall_rows(n, order, first, rows, cap, owns, totals, walls_seen, phase, counts):
     """The walls' CSR row starts: counts[w + 1] - counts[w] = the non-wall particles that
     gathered wall particle w."""
     counts[: n + 1] = 0
@@ -214,16 +214,17 @@ def _count_wall_rows(n, order, first, nb_mid, nb_start, nb_index, walls_seen, ph
         i = order[s]
         if walls_seen[i] == 0:
             continue
-        for k in range(nb_mid[i], nb_start[i + 1]):
-            j = nb_index[k]
+        top = i * cap + cap - 1
+        for g in range(totals[i] - owns[i]):
+            j = rows[top - g]
             if phase[j] < 0:
                 counts[j + 1] += 1
     csr_offsets(n, counts)
 
 
 @serial_kernel
-def _fill_wall_rows(n, order, first, nb_mid, nb_start, nb_index, walls_seen, phase,
-                    wall_start, fill, wall_index):
+def _fill_wall_rows(n, order, first, rows, cap, owns, totals, walls_seen, phase, wall_start,
+                    fill, wall_index):
     """List in each wall particle's row the non-wall particles that gathered it, in cell
     order."""
     fill[:n] = wall_start[:n]
@@ -231,8 +232,9 @@ def _fill_wall_rows(n, order, first, nb_mid, nb_start, nb_index, walls_seen, pha
         i = order[s]
         if walls_seen[i] == 0:
             continue
-        for k in range(nb_mid[i], nb_start[i + 1]):
-            j = nb_index[k]
+        top = i * cap + cap - 1
+        for g in range(totals[i] - owns[i]):
+            j = rows[top - g]
             if phase[j] < 0:
                 wall_index[fill[j]] = i
                 fill[j] += 1
@@ -241,28 +243,29 @@ def _fill_wall_rows(n, order, first, nb_mid, nb_start, nb_index, walls_seen, pha
 class PairScan:
     """The pair lists of a :class:`BucketGrid` sorted walls first, and their buffers.
 
-    After :meth:`scan`: ``start`` (n + 1,), ``mid`` (n,), ``index`` the rows
-    described in the module docstring; ``order`` and ``chunks`` the cell order
-    and chunk bounds the passes iterate; ``wall_start`` / ``wall_index`` the
-    walls' lists (when asked for).
+    After :meth:`scan`: particle i's row is ``rows[i * cap:(i + 1) * cap]``,
+    its ``owns[i]`` own pairs from the front, then its ``totals[i] - owns[i]``
+    gathered pairs from the back (``rows[i * cap + cap - 1 - g]``, in the order
+    found): the rows are read where the scan wrote them, without a copy into
+    a CSR list (:meth:`csr` makes one, for inspection); ``order`` and
+    ``chunks`` the cell order and chunk bounds the passes iterate;
+    ``wall_start`` / ``wall_index`` the walls' CSR lists (when asked for).
     """
 
     def __init__(self, grid: BucketGrid):
         self.grid = grid
-        self._cap = 16
-        self._padded = np.zeros(0, dtype=np.int32)
-        self._counts = np.zeros(1, dtype=np.int64)
+        self.cap = 16
+        self._rows = np.zeros(0, dtype=np.int32)
+        self._totals = np.zeros(0, dtype=np.int64)
         self._owns = np.zeros(0, dtype=np.int64)
         self._seen = np.zeros(0, dtype=np.int32)
-        self._mid = np.zeros(0, dtype=np.int64)
-        self._index = np.zeros(0, dtype=np.int32)
         self._wall_start = np.zeros(1, dtype=np.int64)
         self._wall_fill = np.zeros(0, dtype=np.int64)
         self._wall_index = np.zeros(0, dtype=np.int32)
         self._no_kernel = np.zeros(5)
-        self.start = self._counts[:1]
-        self.mid = self._mid
-        self.index = self._index
+        self.rows = self._rows
+        self.totals = self._totals
+        self.owns = self._owns
         self.order = np.zeros(0, dtype=np.int64)
         self.chunks = np.zeros(2, dtype=np.int64)
         self.wall_start = self._wall_start[:1]
@@ -271,10 +274,9 @@ class PairScan:
     def _ensure(self, n: int) -> None:
         if self._owns.size < n:
             size = max(n, 2 * self._owns.size)
-            self._counts = np.zeros(size + 1, dtype=np.int64)
+            self._totals = np.zeros(size, dtype=np.int64)
             self._owns = np.zeros(size, dtype=np.int64)
             self._seen = np.zeros(size, dtype=np.int32)
-            self._mid = np.zeros(size, dtype=np.int64)
             self._wall_start = np.zeros(size + 1, dtype=np.int64)
             self._wall_fill = np.zeros(size, dtype=np.int64)
 
@@ -291,33 +293,41 @@ class PairScan:
         first = int(g.start[g.ncells])  # the walls' count: their positions come first
         self.chunks = chunk_bounds(first, n)
         self.order = g.order[:n]
-        counts, owns, seen = self._counts[: n + 1], self._owns[:n], self._seen[:n]
+        totals, owns, seen = self._totals[:n], self._owns[:n], self._seen[:n]
         if density is None:
             none = np.zeros(1, dtype=x.dtype)
             density = (-1, none, none, self._no_kernel, none)
         h2 = g.h * g.h
         while True:
-            if self._padded.size < n * self._cap:
-                self._padded = np.zeros(n * self._cap, dtype=np.int32)
+            if self._rows.size < n * self.cap:
+                self._rows = np.zeros(n * self.cap, dtype=np.int32)
             _scan_pairs(x, g.cell, g.dims, g.reach, g.start, g.order, self.chunks, h2,
-                        self._cap, counts, owns, self._padded, seen, *density)
-            most = int(counts[1:].max()) if n else 0
-            if most <= self._cap:
+                        self.cap, totals, owns, self._rows, seen, *density)
+            most = int(totals.max()) if n else 0
+            if most <= self.cap:
                 break
-            self._cap = most + max(4, most // 8)  # a row overflowed: widen the rows, rescan
-        total = csr_offsets(n, counts)
-        if self._index.size < total:
-            self._index = np.zeros(int(total * 1.25) + 16, dtype=np.int32)
-        _compact_pairs(n, self._cap, counts, owns, self._padded, self._mid, self._index)
-        self.start, self.mid, self.index = counts, self._mid[:n], self._index[:total]
+            self.cap = most + max(4, most // 8)  # a row overflowed: widen the rows, rescan
+        self.rows, self.totals, self.owns = self._rows, totals, owns
         if wall_lists:
             ws = self._wall_start[: n + 1]
-            _count_wall_rows(n, g.order, first, self.mid, counts, self.index, seen, phase, ws)
+            _count_wall_rows(n, g.order, first, self.rows, self.cap, owns, totals, seen, phase,
+                             ws)
             if self._wall_index.size < ws[n]:
                 self._wall_index = np.zeros(int(ws[n] * 1.25) + 16, dtype=np.int32)
-            _fill_wall_rows(n, g.order, first, self.mid, counts, self.index, seen, phase, ws,
-                            self._wall_fill, self._wall_index)
+            _fill_wall_rows(n, g.order, first, self.rows, self.cap, owns, totals, seen, phase,
+                            ws, self._wall_fill, self._wall_index)
             self.wall_start, self.wall_index = ws, self._wall_index[: ws[n]]
         else:
             self._wall_start[: n + 1] = 0
             self.wall_start, self.wall_index = self._wall_start[: n + 1], self._wall_index[:0]
+
+    def csr(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The rows as a CSR list ``(start (n + 1,), mid (n,), index)``: row i is
+        ``index[start[i]:start[i + 1]]``, its own pairs before ``mid[i]``."""
+        n = self.totals.size
+        start = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(self.totals, out=start[1:])
+        mid = np.zeros(n, dtype=np.int64)
+        index = np.zeros(int(start[n]), dtype=np.int32)
+        _compact_pairs(n, self.cap, start, self.owns, self.rows, mid, index)
+        return start, mid, index

@@ -125,7 +125,8 @@ def _forces(ctx: StepContext) -> None:
     if L.pairs is not None:
         fluid.pair_acceleration(
             A["x"], A["v"], A["m"], A["rho"], A["p"], A["p_bb"], A["phase"], ctx.particles.n,
-            L.pairs.order, L.pairs.chunks, L.start, L.pairs.mid, L.index, k.kc,
+            L.pairs.order, L.pairs.chunks, L.pairs.rows, L.pairs.cap, L.pairs.owns,
+            L.pairs.totals, k.kc,
             k.pressure_form, k.mu, k.av, ctx.scene.walls.viscosity, L.wall_lists,
             ctx.body_pressure, S.q, S.q_bb, S.inv_rho, A["a"])
         return
