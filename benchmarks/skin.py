@@ -8,7 +8,10 @@ time, so that the machine's drift hits all alike); reported per state and
 skin: the median seconds per step, the speed-up over skin 0, the steps per
 list build and the list entries per fluid particle. The lists are exact at
 any skin (tests/test_skin.py), so this is a pure speed trade: a larger skin
-keeps the lists longer but makes every density and force sum longer.
+keeps the lists longer but makes every density and force sum longer. Skin 0,
+the default, runs the pair lists (each pair once: :mod:`telesph.pair_scan`),
+a skin the full lists, so the entries per particle of skin 0 count each pair
+about once and a skin's twice.
 Writes ``skin.json`` and ``skin.png``. ``--quick``: 4,000 particles, a few
 steps.
 """
@@ -64,7 +67,7 @@ def measure(geo: dict, dt: float, state: dict, steps: int, chunk: int) -> list[d
         rows.append({"skin": skin, "median_s_per_step": s, "speed_up": base / s,
                      "steps_per_build": timed / built if built else None, "builds": built,
                      "timed_steps": timed,
-                     "list_entries_per_fluid_particle": float(sim.ctx.lists.start[P.n]) / fluid,
+                     "list_entries_per_fluid_particle": sim.ctx.lists.entries() / fluid,
                      "v_max_m_per_s": float(np.linalg.norm(P.v, axis=1).max())})
     return rows
 

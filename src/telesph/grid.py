@@ -12,6 +12,8 @@ list, in the same order as a count-then-fill search would give. Rows that
 need only the scanned particles within h (the wall particles that gather
 their pressure) are read off the scanned rows by symmetry, in grid order:
 the list a scan of their cells would give, less the pairs among themselves.
+Scenes without bodies bucket the wall particles first and find each pair
+once instead (:mod:`telesph.pair_scan`).
 
 Particles outside the grid box are clamped into its border cells. Clamping is
 1-Lipschitz per axis, so two particles within h of each other still land in

@@ -120,6 +120,13 @@ class NeighbourLists:
         self.start, self.index = self.grid.neighbours(x, active, gather=walls, density=dens)
         self.wall_start, self.wall_index = self.start, self.index
 
+    def entries(self) -> int:
+        """Neighbour entries the lists hold: every pair twice in full lists; in pair lists
+        each pair once, the pairs across chunks twice and the wall neighbours once."""
+        if self.pairs is not None:
+            return int(self.pairs.totals.sum())
+        return int(self.start[self.grid.n])
+
     def state(self, P: Particles) -> np.ndarray:
         """Checkpoint state: [builds, 1 if the lists in use were built from x_list]."""
         kept = int(self.skin > 0 and self.generation == P.generation)

@@ -24,7 +24,7 @@ from .neighbour_lists import NeighbourLists
 from .particles import PHASE_FLUID, PHASE_WALL
 from .scene import Scene, SceneError
 from .scenefile import first_difference
-from .stages import Plan, plan
+from .stages import Plan, plan, uses_pair_lists
 from .taps import Emitter
 
 # solver keys a restored state may differ in: they change no particle and no force
@@ -43,11 +43,8 @@ def context(scene: Scene) -> StepContext:
     solver = scene.solver
     wall_lists = (scene.walls.model == "particles"
                   and scene.walls.effective_pressure() == "extrapolated")
-    # each pair once where no stage reads per-particle rows (the body stages do) and the
-    # lists are built every step (a skin's lists also serve a separate density pass)
-    pairs = not scene.body and solver.skin == 0
     lists = NeighbourLists(scene.dim, k.h, k.box_lo, k.box_hi, solver.skin, solver.sort_every,
-                           wall_lists, pairs=pairs)
+                           wall_lists, pairs=uses_pair_lists(scene))
     clock = Clock(k.spacing, k.sound_speed, k.nu, k.gravity, solver.cfl, solver.dt,
                   solver.max_speed or k.sound_speed, spring_dt)
     scratch = Scratch(group_force=np.zeros(len(scene.actuation)),

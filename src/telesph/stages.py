@@ -126,9 +126,8 @@ def _forces(ctx: StepContext) -> None:
         fluid.pair_acceleration(
             A["x"], A["v"], A["m"], A["rho"], A["p"], A["p_bb"], A["phase"], ctx.particles.n,
             L.pairs.order, L.pairs.chunks, L.pairs.rows, L.pairs.cap, L.pairs.owns,
-            L.pairs.totals, k.kc,
-            k.pressure_form, k.mu, k.av, ctx.scene.walls.viscosity, L.wall_lists,
-            ctx.body_pressure, S.q, S.q_bb, S.inv_rho, A["a"])
+            L.pairs.totals, k.kc, k.pressure_form, k.mu, k.av, ctx.scene.walls.viscosity,
+            L.wall_lists, ctx.body_pressure, S.q, S.q_bb, S.inv_rho, A["a"])
         return
     fluid.pressure_viscosity_acceleration(
         A["x"], A["v"], A["m"], A["rho"], A["p"], A["p_bb"], A["phase"], ctx.particles.n,
@@ -198,6 +197,13 @@ def _backstop(ctx: StepContext) -> None:
                        k.box_lo - half, k.box_hi + half, k.dim, True)
 
 
+def uses_pair_lists(scene: Scene) -> bool:
+    """Whether a scene's neighbour lists hold each pair once (:mod:`telesph.pair_scan`):
+    where no stage reads per-particle rows (the body stages do) and the lists are built
+    at every step (a skin's lists also serve a separate density pass)."""
+    return not scene.body and scene.solver.skin == 0
+
+
 def plan(scene: Scene, wall_lists: bool) -> list[Stage]:
     """The stages a scene needs, in the paper's step order; ``wall_lists``: wall particles
     gather their own pressure (walls.pressure = extrapolated)."""
@@ -219,7 +225,7 @@ def plan(scene: Scene, wall_lists: bool) -> list[Stage]:
     density = f"density (3), {scene.solver.density} summation"
     lend = "wall particles lend mass" if wall_particles else "always"
     if skin == 0:  # the lists are built every step: sum the density in the same scan
-        found = "each pair once" if not has_bodies else "neighbours"
+        found = "each pair once" if uses_pair_lists(scene) else "neighbours"
         stages.append(Stage(f"find {found} (5^d cells of h/2) + {density}", (2, 3), ftw,
                             f"always; {lend}", _neighbours_density,
                             ("x", "m", "vol", "phase", "lists"), ("lists", "rho")))
