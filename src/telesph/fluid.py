@@ -26,11 +26,9 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 from numba import njit, prange
 
-from . import pair_scan
 from .kernels import grad_over_r_and_laplacian, w_density
 from .pair_scan import spread
 from .parallel import WORK_PHASE_NONWALL, WORK_PHASE_WALL, balanced_ranges, parallel_kernel
@@ -284,24 +282,15 @@ def _pair_factors(r2, r, rhoi, rhoj, iri, irj, qs, ps, vr, kc, form, av, av_eps,
     return fp, fv
 
 
+@parallel_kernel
 def pair_acceleration(x, v, m, rho, p, p_bb, phase, n, order, chunks, rows, cap, owns, totals,
                       kc, form, mu, av, wall_viscosity, wall_own, body_pressure, q, q_bb,
-                      inv_rho, a) -> None:
+                      inv_rho, a):
     """:func:`pressure_viscosity_acceleration` over pair lists (:mod:`telesph.pair_scan`:
     ``rows``, ``cap``, ``owns``, ``totals``): each own pair evaluated once and added to both
     particles, the gathered pairs (walls, other chunks) to the row's particle only; one
-    thread per chunk, handed out as threads come free. The same sums to round-off, in
-    another order; the same at every thread count. ``inv_rho`` (capacity,) is scratch
-    too: 1 / rho."""
-    _pair_terms(rho, p, p_bb, n, q, q_bb, inv_rho, a)
-    with numba.parallel_chunksize(pair_scan.HANDOUT):
-        _pair_sums(x, v, m, rho, p, p_bb, phase, order, chunks, rows, cap, owns, totals, kc,
-                   form, mu, av, wall_viscosity, wall_own, body_pressure, q, q_bb, inv_rho, a)
-
-
-@parallel_kernel
-def _pair_terms(rho, p, p_bb, n, q, q_bb, inv_rho, a):
-    """Per particle: q = p / rho^2, q_bb = p_bb / rho^2, inv_rho = 1 / rho; a = 0."""
+    thread per chunk. The same sums to round-off, in another order; the same at every
+    thread count. ``inv_rho`` (capacity,) is scratch too: 1 / rho."""
     for i in prange(n):
         rr = rho[i] * rho[i]
         q[i] = p[i] / rr
@@ -310,12 +299,6 @@ def _pair_terms(rho, p, p_bb, n, q, q_bb, inv_rho, a):
         a[i, 0] = 0.0
         a[i, 1] = 0.0
         a[i, 2] = 0.0
-
-
-@parallel_kernel
-def _pair_sums(x, v, m, rho, p, p_bb, phase, order, chunks, rows, cap, owns, totals, kc, form,
-               mu, av, wall_viscosity, wall_own, body_pressure, q, q_bb, inv_rho, a):
-    """The chunk loop of :func:`pair_acceleration` (a zeroed, the per-particle terms set)."""
     eps2 = (1e-9 * kc[1]) ** 2
     av_eps = 0.01 * kc[1] * kc[1]
     for c in prange(chunks.size - 1):

@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 from numba import njit, prange
 
@@ -49,9 +48,6 @@ from .parallel import parallel_kernel, serial_kernel
 # sides (those across a chunk boundary).
 MAX_CHUNKS = 8
 CHUNK_PARTICLES = 1000
-# prange chunk size of the loops over chunks: threads take one chunk at a time as they
-# come free (0: numba's default, equal runs of chunks fixed up front)
-HANDOUT = 1
 
 
 def chunk_bounds(first: int, n: int) -> np.ndarray:
@@ -98,16 +94,6 @@ def _density_term(dens_mode, m, vol, j, r2, kc):
 
 
 @parallel_kernel
-def _clear_wall_rows(order, first, totals, owns, walls_seen):
-    """The walls keep no rows of their own: zero counts at the first ``first`` positions."""
-    for s in prange(first):
-        i = order[s]
-        totals[i] = 0
-        owns[i] = 0
-        walls_seen[i] = 0
-
-
-@parallel_kernel
 def _scan_pairs(x, cell, dims, reach, start, order, chunks, h2, cap, totals, owns, padded,
                 walls_seen, dens_mode, m, vol, kc, rho):
     """Write each non-wall particle's own pairs into ``padded[i * cap:]`` from the front and
@@ -123,6 +109,11 @@ def _scan_pairs(x, cell, dims, reach, start, order, chunks, h2, cap, totals, own
     nx, ny, nz = dims[0], dims[1], dims[2]
     nc = nx * ny * nz
     w0 = w_density(0.0, kc)
+    for s in prange(chunks[0]):  # the walls: no rows of their own
+        i = order[s]
+        totals[i] = 0
+        owns[i] = 0
+        walls_seen[i] = 0
     for k in prange(chunks.size - 1):
         t = spread(k, chunks.size - 1)
         s0 = chunks[t]
@@ -303,7 +294,6 @@ class PairScan:
         self.chunks = chunk_bounds(first, n)
         self.order = g.order[:n]
         totals, owns, seen = self._totals[:n], self._owns[:n], self._seen[:n]
-        _clear_wall_rows(g.order, first, totals, owns, seen)
         if density is None:
             none = np.zeros(1, dtype=x.dtype)
             density = (-1, none, none, self._no_kernel, none)
@@ -311,9 +301,8 @@ class PairScan:
         while True:
             if self._rows.size < n * self.cap:
                 self._rows = np.zeros(n * self.cap, dtype=np.int32)
-            with numba.parallel_chunksize(HANDOUT):
-                _scan_pairs(x, g.cell, g.dims, g.reach, g.start, g.order, self.chunks, h2,
-                            self.cap, totals, owns, self._rows, seen, *density)
+            _scan_pairs(x, g.cell, g.dims, g.reach, g.start, g.order, self.chunks, h2,
+                        self.cap, totals, owns, self._rows, seen, *density)
             most = int(totals.max()) if n else 0
             if most <= self.cap:
                 break
