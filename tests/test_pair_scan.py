@@ -204,7 +204,11 @@ print(telesph.parallel.thread_count())
 
 
 def test_pair_lists_run_bitwise_the_same_serial_and_on_every_thread():
-    r = subprocess.run([sys.executable, "-c", THREADS_CODE], cwd=ROOT, env=every_thread_env(),
+    import numba
+
+    env = every_thread_env()
+    wanted = int(env.get("NUMBA_NUM_THREADS", numba.config.NUMBA_DEFAULT_NUM_THREADS))
+    r = subprocess.run([sys.executable, "-c", THREADS_CODE], cwd=ROOT, env=env,
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-3000:]
-    assert int(r.stdout.split()[-1]) >= 1
+    assert int(r.stdout.split()[-1]) == wanted  # the threaded run had every thread

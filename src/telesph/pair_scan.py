@@ -206,38 +206,30 @@ def _compact_pairs(n, cap, nb_start, owns, padded, nb_mid, nb_index):
 
 
 @serial_kernel
-def _count_wall_rows(n, order, first, rows, cap, owns, totals, walls_seen, phase, counts):
-    """The walls' CSR row starts: counts[w + 1] - counts[w] = the non-wall particles that
-    gathered wall particle w."""
-    counts[: n + 1] = 0
-    for s in range(first, n):
-        i = order[s]
-        if walls_seen[i] == 0:
-            continue
-        top = i * cap + cap - 1
-        for g in range(totals[i] - owns[i]):
-            j = rows[top - g]
-            if phase[j] < 0:
-                counts[j + 1] += 1
-    csr_offsets(n, counts)
-
-
-@serial_kernel
-def _fill_wall_rows(n, order, first, rows, cap, owns, totals, walls_seen, phase, wall_start,
-                    fill, wall_index):
-    """List in each wall particle's row the non-wall particles that gathered it, in cell
-    order."""
-    fill[:n] = wall_start[:n]
-    for s in range(first, n):
-        i = order[s]
-        if walls_seen[i] == 0:
-            continue
-        top = i * cap + cap - 1
-        for g in range(totals[i] - owns[i]):
-            j = rows[top - g]
-            if phase[j] < 0:
-                wall_index[fill[j]] = i
-                fill[j] += 1
+def _wall_rows(n, order, first, rows, cap, owns, totals, walls_seen, phase, wall_start, fill,
+               wall_index):
+    """The walls' CSR lists by symmetry: row w lists the non-wall particles that gathered
+    wall particle w, in cell order (``wall_index`` must hold sum(walls_seen) entries);
+    returns the walls' entry count."""
+    wall_start[: n + 1] = 0
+    for fill_pass in range(2):  # count, then fill
+        if fill_pass == 1:
+            csr_offsets(n, wall_start)
+            fill[:n] = wall_start[:n]
+        for s in range(first, n):
+            i = order[s]
+            if walls_seen[i] == 0:
+                continue
+            top = i * cap + cap - 1
+            for g in range(totals[i] - owns[i]):
+                j = rows[top - g]
+                if phase[j] < 0:
+                    if fill_pass == 0:
+                        wall_start[j + 1] += 1
+                    else:
+                        wall_index[fill[j]] = i
+                        fill[j] += 1
+    return wall_start[n]
 
 
 class PairScan:
@@ -310,13 +302,12 @@ class PairScan:
         self.rows, self.totals, self.owns = self._rows, totals, owns
         if wall_lists:
             ws = self._wall_start[: n + 1]
-            _count_wall_rows(n, g.order, first, self.rows, self.cap, owns, totals, seen, phase,
-                             ws)
-            if self._wall_index.size < ws[n]:
-                self._wall_index = np.zeros(int(ws[n] * 1.25) + 16, dtype=np.int32)
-            _fill_wall_rows(n, g.order, first, self.rows, self.cap, owns, totals, seen, phase,
-                            ws, self._wall_fill, self._wall_index)
-            self.wall_start, self.wall_index = ws, self._wall_index[: ws[n]]
+            entries = int(seen.sum())  # each non-wall particle's wall neighbours
+            if self._wall_index.size < entries:
+                self._wall_index = np.zeros(int(entries * 1.25) + 16, dtype=np.int32)
+            total = _wall_rows(n, g.order, first, self.rows, self.cap, owns, totals, seen, phase,
+                               ws, self._wall_fill, self._wall_index)
+            self.wall_start, self.wall_index = ws, self._wall_index[:total]
         else:
             self._wall_start[: n + 1] = 0
             self.wall_start, self.wall_index = self._wall_start[: n + 1], self._wall_index[:0]
