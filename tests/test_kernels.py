@@ -117,7 +117,9 @@ def test_cubic_spline_is_the_piecewise_m4_and_the_fused_pair_matches(dim):
     q = 2.0 * r / h
     m4 = np.where(q < 1, 1 - 1.5 * q**2 + 0.75 * q**3, np.where(q < 2, 0.25 * (2 - q) ** 3, 0))
     dm4 = np.where(q < 1, -3 * q + 2.25 * q**2, np.where(q < 2, -0.75 * (2 - q) ** 2, 0))
-    assert np.allclose([w_density(x, kc) for x in r], kc[2] * m4, rtol=1e-13, atol=0)
+    # q = r (2 / h) in the kernel: an ulp of q, amplified where W -> 0 at the support's edge
+    assert np.allclose([w_density(x, kc) for x in r], kc[2] * m4, rtol=1e-13,
+                       atol=1e-14 * kc[2])
     assert np.allclose([dw_pressure(x, kc) for x in r], kc[3] * dm4, rtol=1e-12,
                        atol=1e-12 * abs(kc[3]))
     for family in ("muller", "cubic_spline", "wendland"):

@@ -72,7 +72,13 @@ def _eos(rho, rho0, eos, stiffness, gamma, clamp):
     if eos == EOS_LINEAR:
         p = stiffness * (rho - rho0)
     else:
-        p = rho0 * stiffness / gamma * ((rho / rho0) ** gamma - 1.0)
+        x = rho / rho0
+        if gamma == 7.0:
+            x2 = x * x
+            xg = x2 * x2 * x2 * x  # the usual gamma by multiplications, not pow
+        else:
+            xg = x**gamma
+        p = rho0 * stiffness / gamma * (xg - 1.0)
     if clamp and p < 0.0:
         p = 0.0
     return p

@@ -37,8 +37,10 @@ FAMILIES = {"muller": MULLER, "cubic_spline": CUBIC_SPLINE, "wendland": WENDLAND
 def kernel_constants(family: str, dim: int, h: float) -> np.ndarray:
     """Normalisation constants of a kernel family for support radius ``h`` (m).
 
-    Returns ``kc``, float64 array of shape (5,): family id, h, and the
-    constants of the density, gradient and Laplacian kernels.
+    Returns ``kc``, float64 array of shape (6,): family id, h, the constants
+    of the density, gradient and Laplacian kernels, and the scale of q (q = r kc[5]:
+    2 / h for the cubic spline, 1 / h for Wendland's; a multiplication in the pair
+    loops instead of a division).
     """
     if family not in FAMILIES:
         raise ValueError(f"kernel {family!r}: allowed {sorted(FAMILIES)}")
@@ -59,7 +61,8 @@ def kernel_constants(family: str, dim: int, h: float) -> np.ndarray:
         s = 0.5 * h
         sigma = 1.0 / math.pi if dim == 3 else 10.0 / (7.0 * math.pi)
         cw, cg, cl = sigma / s**dim, sigma / s ** (dim + 1), -2.0 * sigma / s ** (dim + 2)
-    return np.array([float(FAMILIES[family]), h, cw, cg, cl], dtype=np.float64)
+    scale = 2.0 / h if FAMILIES[family] == CUBIC_SPLINE else 1.0 / h
+    return np.array([float(FAMILIES[family]), h, cw, cg, cl, scale], dtype=np.float64)
 
 
 @numba.njit(inline="always", cache=True)
@@ -72,12 +75,12 @@ def w_density(r, kc):
         d = h * h - r * r
         return kc[2] * d * d * d
     if kc[0] == WENDLAND:
-        q = r / h
+        q = r * kc[5]
         t = 1.0 - q
         return kc[2] * t * t * t * t * (1.0 + 4.0 * q)
     # cubic spline, branch-free (a pair's q is as likely below 1 as above): with
     # t1 = max(1 - q, 0), t2 = 2 - q, W = (t2^3 / 4 - t1^3), W' = (3 t1^2 - 3 t2^2 / 4) / s
-    q = 2.0 * r / h
+    q = r * kc[5]
     t1 = max(1.0 - q, 0.0)
     t2 = 2.0 - q
     return kc[2] * (0.25 * t2 * t2 * t2 - t1 * t1 * t1)
@@ -93,10 +96,10 @@ def dw_pressure(r, kc):
         d = h - r
         return kc[3] * d * d
     if kc[0] == WENDLAND:
-        q = r / h
+        q = r * kc[5]
         t = 1.0 - q
         return kc[3] * q * t * t * t
-    q = 2.0 * r / h
+    q = r * kc[5]
     t1 = max(1.0 - q, 0.0)
     t2 = 2.0 - q
     return kc[3] * (3.0 * t1 * t1 - 0.75 * t2 * t2)
@@ -111,9 +114,9 @@ def lap_viscosity(r, kc):
     if kc[0] == MULLER:
         return kc[4] * (h - r)
     if kc[0] == WENDLAND:
-        t = 1.0 - r / h
+        t = 1.0 - r * kc[5]
         return kc[4] * t * t * t
-    q = 2.0 * r / h
+    q = r * kc[5]
     if q < 1.0:
         return kc[4] * (-3.0 + 2.25 * q)
     t = 2.0 - q
