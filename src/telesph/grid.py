@@ -29,7 +29,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .kernels import w_density
+from .kernels import KC_SIZE, w_density
 from .parallel import WORK_SET, balanced_ranges, parallel_kernel, serial_kernel
 
 MAX_CELLS = 1 << 26  # cells of one grid (its cell-start array: 8 B a cell)
@@ -258,7 +258,7 @@ class BucketGrid:
         self.start = np.zeros(1, dtype=np.int64)
         self._active = np.ones(0, dtype=np.bool_)
         self._no_gather = np.zeros(0, dtype=np.bool_)
-        self._no_kernel = np.zeros(5)  # kernel constants when no density is summed
+        self._no_kernel = np.zeros(KC_SIZE)  # kernel constants when no density is summed
         self._gathered = np.zeros(0, dtype=np.int32)  # per active row: gather-set neighbours
         self.nb_start = np.zeros(1, dtype=np.int64)
         self.nb_index = np.zeros(0, dtype=np.int32)

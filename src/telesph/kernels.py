@@ -32,6 +32,7 @@ MULLER = 0
 CUBIC_SPLINE = 1
 WENDLAND = 2
 FAMILIES = {"muller": MULLER, "cubic_spline": CUBIC_SPLINE, "wendland": WENDLAND}
+KC_SIZE = 6  # the length of kernel_constants' array (a dummy's too: numba checks no bounds)
 
 
 def kernel_constants(family: str, dim: int, h: float) -> np.ndarray:
@@ -62,7 +63,9 @@ def kernel_constants(family: str, dim: int, h: float) -> np.ndarray:
         sigma = 1.0 / math.pi if dim == 3 else 10.0 / (7.0 * math.pi)
         cw, cg, cl = sigma / s**dim, sigma / s ** (dim + 1), -2.0 * sigma / s ** (dim + 2)
     scale = 2.0 / h if FAMILIES[family] == CUBIC_SPLINE else 1.0 / h
-    return np.array([float(FAMILIES[family]), h, cw, cg, cl, scale], dtype=np.float64)
+    kc = np.array([float(FAMILIES[family]), h, cw, cg, cl, scale], dtype=np.float64)
+    assert kc.size == KC_SIZE
+    return kc
 
 
 @numba.njit(inline="always", cache=True)

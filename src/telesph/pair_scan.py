@@ -40,7 +40,7 @@ import numpy as np
 from numba import njit, prange
 
 from .grid import BucketGrid, csr_offsets, stencil
-from .kernels import w_density
+from .kernels import KC_SIZE, w_density
 from .parallel import parallel_kernel, serial_kernel
 
 # Chunks: a power of two up to MAX_CHUNKS, at least CHUNK_PARTICLES non-wall particles
@@ -254,7 +254,7 @@ class PairScan:
         self._wall_start = np.zeros(1, dtype=np.int64)
         self._wall_fill = np.zeros(0, dtype=np.int64)
         self._wall_index = np.zeros(0, dtype=np.int32)
-        self._no_kernel = np.zeros(5)
+        self._no_kernel = np.zeros(KC_SIZE)
         self.rows = self._rows
         self.totals = self._totals
         self.owns = self._owns
