@@ -2,7 +2,10 @@
 
 - ``all`` (default): regenerate every result at the current commit, then the documents:
   ``python -m validation`` (every case), ``python -m validation.quick_tolerances`` (the
-  quick mode's tolerances, from the full runs), ``python -m validation.defaults``,
+  quick mode's tolerances, from the full runs), the two studies behind the validation's
+  explanations, ``python -m validation._dam_break_sensitivity`` (minutes) and
+  ``python -m validation._archimedes_size`` (nine runs of part (a), about five hours on
+  2 cores; it has no quick form, so ``--quick`` leaves it out), ``python -m validation.defaults``,
   ``python -m validation.body_models``, ``python -m paper_figures all`` and
   ``python -m benchmarks all``, each in its own process, in that order; then ``docs``.
   The body-model study measures the validation's run directories of the same scenes
@@ -43,7 +46,7 @@ SOURCES = {"validation.md": "validation", "paper_figures.md": "paper_figures",
 def commands(quick: bool, out: Path | None, resume: bool = False,
              jobs: int = 1) -> list[list[str]]:
     """The command lines that regenerate every result, in order (``resume``: the
-    validation and its two studies continue a stopped run of this commit, ``--resume``;
+    validation and its studies continue a stopped run of this commit, ``--resume``;
     ``jobs``: the validation's simulations at once)."""
     q = ["--quick"] if quick else []
 
@@ -54,7 +57,9 @@ def commands(quick: bool, out: Path | None, resume: bool = False,
     again = ["--resume"] if resume else []
     pool = ["--jobs", str(jobs)] if jobs > 1 else []
     shared = ["--runs-from", str((out / "validation" if out else VALIDATION_OUT) / "runs")]
+    size = [] if quick else [["-m", "validation._archimedes_size", *again]]  # no quick form
     return [["-m", "validation", *q, *again, *pool, *to("validation")], *derive,
+            ["-m", "validation._dam_break_sensitivity", *q, *to("validation")], *size,
             ["-m", "validation.defaults", *q, *again, *to("validation")],
             ["-m", "validation.body_models", *q, *again, *shared, *to("validation")],
             ["-m", "paper_figures", "all", *q, *to("paper_figures")],
@@ -98,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="coarse results into --out")
     parser.add_argument("--out", type=Path, default=None, help="results folder of --quick")
     parser.add_argument("--resume", action="store_true", help="all: the validation and its "
-                        "two studies keep what a stopped run of this commit finished "
+                        "studies keep what a stopped run of this commit finished "
                         "(python -m validation --resume); paper figures and benchmarks run "
                         "again")
     parser.add_argument("--jobs", type=int, default=1, metavar="N", help="all: the "

@@ -75,7 +75,12 @@ def test_regenerate_commands_cover_every_package():
     assert full.index("validation.quick_tolerances") == full.index("validation") + 1  # runs
     again = report.commands(False, None, resume=True)
     assert [c[1] for c in again if "--resume" in c] == [
-        "validation", "validation.defaults", "validation.body_models"]
+        "validation", "validation._archimedes_size", "validation.defaults",
+        "validation.body_models"]
+    # the studies behind the explanations of misses are results too (the size study has no
+    # quick form: the quick run leaves it out)
+    assert {"validation._dam_break_sensitivity", "validation._archimedes_size"} <= set(full)
+    assert "validation._archimedes_size" not in mods
     quick = {c[1]: c for c in report.commands(True, ROOT / "x", jobs=2)}
     assert quick["validation"][quick["validation"].index("--jobs") + 1] == "2"
     study = quick["validation.body_models"]  # measures the validation's runs of its scenes

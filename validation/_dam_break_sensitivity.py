@@ -1,4 +1,5 @@
-"""``python -m validation._dam_break_sensitivity [OUT.json]``: the dam break front vs choices.
+"""``python -m validation._dam_break_sensitivity [--out DIR] [--quick]``: the dam break front
+vs choices, into ``DIR/dam_break_sensitivity.json`` (default ``validation/output``).
 
 Runs :func:`validation.dam_break.front` (single-threaded) at a/l = 20 and 40
 for each variant of :data:`VARIANTS` (walls, kernel and support, viscosity,
@@ -8,11 +9,13 @@ furthest-particle front (the case's check) and of the clustered front
 With PySPH installed, also PySPH's own dam break at a/l = 20
 (:mod:`refcodes.pysph_dam_break_2d`) for its artificial viscosity alpha =
 0.02, 0.1 (its default) and 0.3. Not part of the suite (about two
-minutes); it backs the cause stated in :mod:`validation.dam_break`.
+minutes); it backs the cause stated in :mod:`validation.dam_break`. ``--quick``: the
+first two variants at a/l = 10, without PySPH (the tests' smoke run).
 """
 
 from __future__ import annotations
 
+import argparse
 import math
 import sys
 from pathlib import Path
@@ -35,13 +38,21 @@ VARIANTS: dict[str, dict] = {
                                            "support_ratio": 2.0, "material": {"eos": "tait"}},
 }
 PYSPH_ALPHA = (0.02, 0.1, 0.3)
+DEFAULT_OUT = Path(__file__).resolve().parent / "output"
 
 
 def main(argv: list[str]) -> int:
+    ap = argparse.ArgumentParser(prog="python -m validation._dam_break_sensitivity",
+                                 description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    ap.add_argument("--quick", action="store_true", help="two variants at a/l = 10, no PySPH")
+    args = ap.parse_args(argv)
+    variants = dict(list(VARIANTS.items())[:2]) if args.quick else VARIANTS
+    resolutions = (10,) if args.quick else (20, 40)
     t_exp, z_exp = experiment()
     rows = []
-    for name, kw in VARIANTS.items():
-        for cells in (20, 40):
+    for name, kw in variants.items():
+        for cells in resolutions:
             r = front(cells, threads=1, **kw)
             row = {"code": "telesph", "variant": name, "cells": cells,
                    "rms": rms_error(r["T"], r["Z"], t_exp, z_exp),
@@ -52,7 +63,7 @@ def main(argv: list[str]) -> int:
                   f"{row['rms_clustered']:.3f}, Z(T = 3) {row['Z_T3']:.2f}", flush=True)
     from refcodes.workers import PYSPH_2D_WORKER, reference_status, run_worker
 
-    if reference_status()["PySPH"]["installed"]:
+    if reference_status()["PySPH"]["installed"] and not args.quick:
         dx = REFERENCE_WIDTH / 20
         for alpha in PYSPH_ALPHA:
             cfg = {"dx": dx, "t_end": 1.05 * T_MAX / math.sqrt(2 * G / (REFERENCE_WIDTH + dx)),
@@ -67,12 +78,13 @@ def main(argv: list[str]) -> int:
             print(f"PySPH alpha {alpha:<44} a/l = 20: RMS {row['rms']:.3f} (lattice width), "
                   f"clustered {row['rms_clustered']:.3f}, nominal 1 m {row['rms_nominal']:.3f}",
                   flush=True)
-    if argv:
-        write_json(Path(argv[0]), {**provenance_block(), "threads": 1,
-                                   "parameters": {"variants": VARIANTS, "cells": [20, 40],
-                                                  "pysph_alpha": list(PYSPH_ALPHA),
-                                                  "t_max": T_MAX},
-                                   "rows": rows})
+    args.out.mkdir(parents=True, exist_ok=True)
+    write_json(args.out / "dam_break_sensitivity.json",
+               {**provenance_block(), "threads": 1, "quick": args.quick,
+                "parameters": {"variants": variants, "cells": list(resolutions),
+                               "pysph_alpha": [] if args.quick else list(PYSPH_ALPHA),
+                               "t_max": T_MAX},
+                "rows": rows})
     return 0
 
 
