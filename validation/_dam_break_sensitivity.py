@@ -22,9 +22,16 @@ from pathlib import Path
 
 import numpy as np
 
+from telesph.profiles import PROFILES
+
 from .common import provenance_block, write_json
 from .dam_break import REFERENCE_WIDTH, T_MAX, G, experiment, front, rms_error
 
+# The base the variants change: the paper's fluid keys, free-slip walls and the scene's
+# nu = 1e-4 m^2/s (the defaults when the study was made; pinned so that the labels hold
+# whatever the shipped defaults are). A variant's own keys replace the base's.
+BASE = {k: v for k, v in PROFILES["paper"].items()
+        if k.startswith(("solver.", "material."))}
 VARIANTS: dict[str, dict] = {
     "base (free_slip, muller 1.5 l, linear, nu 1e-4)": {},
     "walls clamp": {"walls": "clamp"},
@@ -41,6 +48,13 @@ PYSPH_ALPHA = (0.02, 0.1, 0.3)
 DEFAULT_OUT = Path(__file__).resolve().parent / "output"
 
 
+def base_for(variant: dict) -> dict:
+    """The :data:`BASE` keys a variant (``front``'s keywords) does not set itself."""
+    own = {f"solver.{k}" for k in variant if k not in ("walls", "material")}
+    own |= {f"material.{k}" for k in variant.get("material", {})}
+    return {k: v for k, v in BASE.items() if k not in own}
+
+
 def main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(prog="python -m validation._dam_break_sensitivity",
                                  description=__doc__.split("\n\n")[0])
@@ -53,7 +67,7 @@ def main(argv: list[str]) -> int:
     rows = []
     for name, kw in variants.items():
         for cells in resolutions:
-            r = front(cells, threads=1, **kw)
+            r = front(cells, threads=1, sets=base_for(kw), **kw)
             row = {"code": "telesph", "variant": name, "cells": cells,
                    "rms": rms_error(r["T"], r["Z"], t_exp, z_exp),
                    "rms_clustered": rms_error(r["T"], r["Z_clustered"], t_exp, z_exp),
@@ -81,7 +95,7 @@ def main(argv: list[str]) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     write_json(args.out / "dam_break_sensitivity.json",
                {**provenance_block(), "threads": 1, "quick": args.quick,
-                "parameters": {"variants": variants, "cells": list(resolutions),
+                "parameters": {"base": BASE, "variants": variants, "cells": list(resolutions),
                                "pysph_alpha": [] if args.quick else list(PYSPH_ALPHA),
                                "t_max": T_MAX},
                 "rows": rows})

@@ -123,13 +123,15 @@ def measure_run(run_dir: Path) -> dict:
 
 
 def front(cells: int, walls: str = "free_slip", material: dict | None = None,
-          out: Path | None = None, **solver) -> dict:
-    """Run the collapse (:func:`scene`) into the run directory ``out`` (default a temporary
-    one, removed) and return its (T, Z) series (:func:`measure_run`)."""
+          out: Path | None = None, sets: dict | None = None, **solver) -> dict:
+    """Run the collapse (:func:`scene`, ``sets`` its scene keys) into the run directory
+    ``out`` (default a temporary one, removed) and return its (T, Z) series
+    (:func:`measure_run`)."""
     import tempfile
 
-    sc = scene(False, cells, walls, material, **solver)
-    params = {"cells": cells, "walls": walls, "material": material or {}, **solver}
+    sc = scene(False, cells, walls, material, sets, **solver)
+    params = {"cells": cells, "walls": walls, "material": material or {}, "sets": sets or {},
+              **solver}
     if out is not None:
         execute(sc, Path(out), case=NAME, params=params)
         return measure_run(Path(out))
