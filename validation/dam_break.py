@@ -21,25 +21,19 @@ from its frames (:func:`measure_run`), one every :data:`FRAME_INTERVAL` =
 0.002 s (T steps of 0.014; until then the front was sampled every 10 steps:
 T steps of 0.028 and 0.014 at a/l = 10 and 20), from the first at T = 0.
 
-Why it misses (measured with :mod:`validation._dam_break_sensitivity`; a/l =
-20 / 40, RMS): the lead is not telesph's alone. PySPH's example (Wendland
-quintic at 2 h = 2.6 dx, Tait gamma 7, c = 10 sqrt(2 g H), artificial
-viscosity alpha = 0.1, four layers of boundary particles) runs ahead too,
-0.19 / 0.25 over its lattice width (0.27 / 0.30 over its nominal 1 m), and
-its finer run is further ahead as well. In both codes the front is set by
-the dissipation: PySPH's RMS is 0.27 / 0.19 / 0.07 at alpha = 0.02 / 0.1 /
-0.3 (a/l = 20), telesph's 0.34 / 0.32 / 0.22 / 0.07 at nu = 0 / 1e-4 (the
-default) / 1e-3 / 1e-2 m^2/s; less of it (a finer lattice) moves the front
-further ahead, towards the inviscid one. Water's own viscosity at Martin &
-Moyce's scale (a = 57 mm, Re = sqrt(g a) a / nu ~ 4e4) cannot slow the
-front: the fits at nu = 1e-2 (Re ~ 80) or alpha = 0.3 are numerical
-dissipation standing in for what the model lacks (the literature names the
-gate's removal and the floor's friction; not measured here). Most of
-telesph's extra lead over PySPH goes with its small support
-(cubic spline at 2 l: 0.24 / 0.29) and droplets thrown ahead of the front
-(the clustered front: 0.17 / 0.32); Tait gamma 7 (0.40 / 0.42) and clamp
-walls (0.43 / 0.51, clustered 0.06 / 0.13) do not help, and telesph's
-boundary particles make it worse (0.65 / 0.86).
+Why the paper's fluid keys miss (measured with :mod:`validation._dam_break_sensitivity`,
+whose base is the paper's fluid keys with free-slip walls; its numbers are in
+``validation/output/dam_break_sensitivity.json``): the lead is not telesph's alone.
+PySPH's example (Wendland quintic at 2 h = 2.6 dx, Tait gamma 7, c = 10 sqrt(2 g H),
+artificial viscosity alpha = 0.1, four layers of boundary particles) runs ahead too, and
+its finer run is further ahead as well. In both codes the front is set by the
+dissipation: the RMS falls as PySPH's alpha or telesph's nu rises, and less of it (a
+finer lattice) moves the front further ahead, towards the inviscid one. Water's own
+viscosity at Martin & Moyce's scale (a = 57 mm, Re = sqrt(g a) a / nu ~ 4e4) cannot
+slow the front: the fits at nu = 1e-2 (Re ~ 80) or alpha = 0.3 are numerical
+dissipation standing in for what the model lacks (the literature names the gate's
+removal and the floor's friction; not measured here). The validated defaults'
+artificial viscosity (alpha = 0.5) is such a dissipation, and with it the case passes.
 """
 
 from __future__ import annotations
