@@ -97,7 +97,10 @@ def test_equations_of_state():
     assert np.allclose(p, [0.0, 0.0, 400.0])
     pressure(rho, rho0, rho0, phase, 3, 1, 4.0, 7.0, False, p, p_bb)
     B = 1000.0 * 4.0 / 7.0
-    assert np.allclose(p, B * ((rho / rho0) ** 7 - 1))
+    assert np.allclose(p, B * ((rho / rho0) ** 7 - 1), rtol=1e-14, atol=0)
+    # gamma = 7 goes by multiplications, any other gamma by pow: the same law
+    pressure(rho, rho0, rho0, phase, 3, 1, 4.0, 5.0, False, p, p_bb)
+    assert np.allclose(p, 1000.0 * 4.0 / 5.0 * ((rho / rho0) ** 5 - 1), rtol=1e-14, atol=0)
     # Tait's slope at rest is c^2, like the linear EOS
     pressure(np.array([1000.001]), rho0[:1], rho0[:1], phase[:1], 1, 1, 4.0, 7.0, False, p[:1],
              p_bb[:1])
