@@ -76,3 +76,27 @@ def test_a_run_and_a_simulation_of_the_same_scene_agree_bitwise(tmp_path):
     assert r["x_end"][-1] == sim.particles.x[order][-1, 0] - init["x0"][-1]
     assert len(r["t_frames"]) == 11  # every 10 steps from the start
     assert 0 < damped_spring.energy_error(r) < 0.05  # first order in dt: 1.4 % at T / 200
+
+
+def test_dam_break_sensitivity_runs_its_variants_on_the_base_its_labels_name():
+    """The study's base is pinned (the paper's fluid keys, free-slip walls, nu = 1e-4), not
+    the shipped defaults, and a variant's own keys replace the base's."""
+    from validation import _dam_break_sensitivity as study
+    from validation.dam_break import scene
+
+    def built(kw):
+        kw = dict(kw)
+        walls, material = kw.pop("walls", "free_slip"), kw.pop("material", None)
+        return scene(False, 20, walls, material, study.base_for(kw | {"material": material or {}}),
+                     **kw)
+
+    base = built(study.VARIANTS["base (free_slip, muller 1.5 l, linear, nu 1e-4)"])
+    assert (base.solver.kernel, base.solver.support_ratio, base.material.eos) == (
+        "muller", 1.5, "linear")
+    assert base.walls.model == "free_slip" and base.material.viscosity == 1e-4
+    assert base.material.artificial_viscosity == 0.0 and base.solver.density == "mass"
+    spline = built(study.VARIANTS["cubic_spline 2 l"])
+    assert (spline.solver.kernel, spline.solver.support_ratio) == ("cubic_spline", 2.0)
+    assert spline.solver.pressure_force == "paper" and spline.material.eos == "linear"
+    tait = built(study.VARIANTS["tait gamma 7"])
+    assert tait.material.eos == "tait" and tait.solver.kernel == "muller"
