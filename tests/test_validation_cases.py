@@ -84,11 +84,8 @@ def test_dam_break_sensitivity_runs_its_variants_on_the_base_its_labels_name():
     from validation import _dam_break_sensitivity as study
     from validation.dam_break import scene
 
-    def built(kw):
-        kw = dict(kw)
-        walls, material = kw.pop("walls", "free_slip"), kw.pop("material", None)
-        return scene(False, 20, walls, material, study.base_for(kw | {"material": material or {}}),
-                     **kw)
+    def built(kw):  # as the study's front(cells, sets=base_for(kw), **kw) builds it
+        return scene(False, 20, sets=study.base_for(kw), **kw)
 
     base = built(study.VARIANTS["base (free_slip, muller 1.5 l, linear, nu 1e-4)"])
     assert (base.solver.kernel, base.solver.support_ratio, base.material.eos) == (
